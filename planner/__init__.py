@@ -1,0 +1,1 @@
+"""Symbolic core: the household domain, symbolic state, Construct, Fast Downward solving and the verifier."""

@@ -1,0 +1,1 @@
+"""Scene graphs: the data model, the tolerant reader and the validator."""
