@@ -147,11 +147,13 @@
     :precondition (and (agent_at ?a ?x) (is_powerable ?x) (is_powered_on ?x))
     :effect (and (not (is_powered_on ?x)) (not (is_light_on ?x))))
 
-  ; Lamps (powerable) and candles or fireplaces (heating devices) can be lit.
+  ; Lamps (powerable: only while switched on, so power_off can put them out again) and
+  ; candles or fireplaces (heating devices without power) can be lit.
   (:action light_on
     :parameters (?a - agent ?x - thing)
     :precondition (and (agent_at ?a ?x) (not (is_light_on ?x))
-                       (or (is_powerable ?x) (is_heating_device ?x)))
+                       (or (and (is_powerable ?x) (is_powered_on ?x))
+                           (and (not (is_powerable ?x)) (is_heating_device ?x))))
     :effect (is_light_on ?x))
 
   ; ------------------------------------------------------------------ liquids
