@@ -1,0 +1,410 @@
+"""The solvers: verdicts, plan validity, time-outs, crashes, concurrency and clean-up.
+
+Plans are checked with unified-planning's sequential plan validator, independently of
+both planners; the persistent Fast Downward solver must agree with UP's own Fast
+Downward engine on every problem. Process checks look at /proc, so they only see what
+this test process started (children, and anything running in a solver's directory).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from planner import fast_downward
+from planner.atoms import Atom, GroundAction, Literal
+from planner.domain import load_domain
+from planner.fast_downward import FastDownwardSolver
+from planner.problem import PlanningProblem
+from planner.solver import SolveResult, SolveStatus, make_solver
+from planner.up_solver import UnifiedPlanningSolver
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+
+DOMAIN = load_domain().text
+LIMIT_S = 20.0
+
+
+# ---------------------------------------------------------------------------------- problems
+
+
+def kitchen(objects: dict[str, str] | None = None, init: set[Atom] | None = None,
+            goal: list[Literal] | None = None) -> PlanningProblem:
+    """A kitchen with two tables and a cup on table_1, plus whatever a test adds."""
+    objs = {"agent_0": "agent", "kitchen_1": "room", "table_1": "furniture", "table_2": "furniture",
+            "cup_1": "container", **(objects or {})}
+    atoms = {("agent_at", "agent_0", "kitchen_1"), ("handempty", "agent_0"),
+             ("item_on_surface", "cup_1", "table_1"),
+             ("furniture_in_room", "table_1", "kitchen_1"), ("furniture_in_room", "table_2", "kitchen_1"),
+             *(init or set())}
+    return PlanningProblem.build(objs, atoms, goal or [])
+
+
+def pos(*atom: str) -> Literal:
+    return Literal(tuple(atom))
+
+
+def neg(*atom: str) -> Literal:
+    return Literal(tuple(atom), positive=False)
+
+
+PROBLEMS: dict[str, tuple[PlanningProblem, SolveStatus]] = {
+    "move_cup": (kitchen(goal=[pos("item_on_surface", "cup_1", "table_2")]), SolveStatus.SOLVED),
+    "fridge": (kitchen({"fridge_1": "furniture", "apple_1": "item"},
+                       {("can_be_opened", "fridge_1"), ("item_in_receptacle", "apple_1", "fridge_1")},
+                       [pos("item_on_surface", "apple_1", "table_1")]), SolveStatus.SOLVED),
+    "open_table": (kitchen(goal=[pos("is_open", "table_1")]), SolveStatus.UNSOLVABLE),
+    "already_true": (kitchen(goal=[pos("item_on_surface", "cup_1", "table_1")]), SolveStatus.SOLVED),
+    "one_slot_shelf": (kitchen({"shelf_1": "furniture", "cup_2": "container"},
+                               {("can_only_place_one_object", "shelf_1"),
+                                ("item_on_surface", "cup_2", "table_2")},
+                               [pos("item_on_surface", "cup_1", "shelf_1"),
+                                pos("item_on_surface", "cup_2", "shelf_1")]), SolveStatus.UNSOLVABLE),
+    "heat": (kitchen({"microwave_1": "device", "mug_1": "container"},
+                     {("is_heating_device", "microwave_1"), ("is_powerable", "microwave_1"),
+                      ("device_in_room", "microwave_1", "kitchen_1"),
+                      ("item_on_surface", "mug_1", "table_1")},
+                     [pos("is_heated", "mug_1")]), SolveStatus.SOLVED),
+    "fill": (kitchen({"sink_1": "furniture"}, {("has_faucet", "sink_1")}, [pos("is_filled", "cup_1")]),
+             SolveStatus.SOLVED),
+    "clean_table": (kitchen({"sponge_1": "item"},
+                            {("is_cleaning_tool", "sponge_1"), ("item_on_surface", "sponge_1", "table_2")},
+                            [pos("is_clean", "table_1")]), SolveStatus.SOLVED),
+    "hand_over": (kitchen({"person_1": "person"}, {("person_at", "person_1", "kitchen_1")},
+                          [pos("p_holding", "person_1", "cup_1")]), SolveStatus.SOLVED),
+    "close_fridge": (kitchen({"fridge_1": "furniture"},
+                             {("can_be_opened", "fridge_1"), ("is_open", "fridge_1")},
+                             [neg("is_open", "fridge_1")]), SolveStatus.SOLVED),
+    "move_chair": (kitchen({"chair_1": "furniture", "living_room_1": "room"},
+                           {("can_be_moved", "chair_1"), ("furniture_in_room", "chair_1", "kitchen_1")},
+                           [pos("furniture_in_room", "chair_1", "living_room_1")]), SolveStatus.SOLVED),
+    "next_to": (kitchen({"apple_1": "item"}, {("item_on_surface", "apple_1", "table_1")},
+                        [pos("item_on_surface", "cup_1", "table_2"),
+                         pos("next_to", "apple_1", "cup_1", "table_2")]), SolveStatus.SOLVED),
+    "floor_needs_cleaner": (kitchen({"rag_1": "item"},
+                                    {("is_cleaning_tool", "rag_1"), ("require_floor_cleaner", "kitchen_1"),
+                                     ("item_on_surface", "rag_1", "table_2")},
+                                    [pos("is_clean", "kitchen_1")]), SolveStatus.UNSOLVABLE),
+}
+
+
+def rearrange(n: int) -> PlanningProblem:
+    """n cups on n tables, each to move one table on: easy for lama-first, hopeless for blind A*."""
+    objects = {"agent_0": "agent", "kitchen_1": "room"}
+    init: set[Atom] = {("agent_at", "agent_0", "kitchen_1"), ("handempty", "agent_0")}
+    goal = []
+    for i in range(n):
+        objects[f"table_{i}"] = "furniture"
+        objects[f"cup_{i}"] = "container"
+        init.add(("item_on_surface", f"cup_{i}", f"table_{i}"))
+        goal.append(pos("item_on_surface", f"cup_{i}", f"table_{(i + 1) % n}"))
+    return PlanningProblem.build(objects, init, goal)
+
+
+# ---------------------------------------------------------------------------------- helpers
+
+
+def validate(problem: PlanningProblem, *plans: tuple[GroundAction, ...]) -> list[bool]:
+    """Is each plan valid for `problem`, per unified-planning's sequential plan validator?"""
+    from unified_planning.engines import ValidationResultStatus
+    from unified_planning.io import PDDLReader
+    from unified_planning.plans import ActionInstance, SequentialPlan
+    from unified_planning.shortcuts import PlanValidator, get_environment
+
+    get_environment().credits_stream = None
+    up_problem = PDDLReader().parse_problem_string(DOMAIN, problem.to_pddl())
+    verdicts = []
+    with PlanValidator(name="sequential_plan_validator") as validator:
+        for plan in plans:
+            steps = [ActionInstance(up_problem.action(a.name), [up_problem.object(o) for o in a.args])
+                     for a in plan]
+            status = validator.validate(up_problem, SequentialPlan(steps)).status
+            verdicts.append(status == ValidationResultStatus.VALID)
+    return verdicts
+
+
+def _proc_info(pid: int) -> tuple[str, int, str] | None:
+    """(state, parent pid, command line) of a process, or None if it is gone."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return None
+    fields = stat[stat.rindex(")") + 2:].split()
+    return fields[0], int(fields[1]), cmdline
+
+
+def stray_processes(*solvers: FastDownwardSolver) -> list[str]:
+    """Processes left behind: children of this process that are not workers of an open
+    solver (multiprocessing's resource tracker excepted), and live processes that mention
+    one of `solvers`' directories (the search binary gets its plan file path there).
+    """
+    me = os.getpid()
+    allowed = {pid for s in list(fast_downward._LIVE_SOLVERS) for pid in s.worker_pids()}
+    roots = [s.root for s in solvers]
+    found = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit() or int(entry) == me:
+            continue
+        info = _proc_info(int(entry))
+        if info is None:
+            continue
+        state, ppid, cmdline = info
+        stray_child = ppid == me and int(entry) not in allowed and "resource_tracker" not in cmdline
+        live_search = state not in "ZX" and any(root in cmdline for root in roots)
+        if stray_child or live_search:
+            found.append(f"{entry} {state} {cmdline}")
+    return found
+
+
+def wait_until(predicate: Callable[[], bool], timeout_s: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return predicate()
+
+
+def search_running(solver: FastDownwardSolver) -> bool:
+    return any("downward" in p and solver.root in p for p in stray_processes(solver))
+
+
+def call_dirs(solver: FastDownwardSolver) -> list[str]:
+    """Per-call working directories currently present under the solver's root."""
+    root = Path(solver.root)
+    return [str(p) for p in root.glob("*/*")] if root.exists() else []
+
+
+@pytest.fixture(scope="module")
+def fd() -> Iterator[FastDownwardSolver]:
+    solver = FastDownwardSolver(workers=2)
+    assert solver.wait_until_ready(30)  # so that no test's timing includes the start-up
+    yield solver
+    solver.close()
+
+
+@pytest.fixture(scope="module")
+def up_results() -> dict[str, SolveResult]:
+    solver = UnifiedPlanningSolver("fast-downward")
+    return {name: solver.solve(DOMAIN, problem, LIMIT_S) for name, (problem, _) in PROBLEMS.items()}
+
+
+@pytest.fixture(scope="module")
+def blind() -> Iterator[FastDownwardSolver]:
+    """A solver with an exhaustive search, to get searches that run as long as we like."""
+    solver = FastDownwardSolver(workers=1, search="astar(blind())", grace_s=1.0)
+    assert solver.wait_until_ready(30)
+    yield solver
+    solver.close()
+
+
+# ---------------------------------------------------------------------------------- verdicts
+
+
+def test_make_solver_picks_the_engine() -> None:
+    up = make_solver("enhsp")
+    assert isinstance(up, UnifiedPlanningSolver) and up.name == "enhsp"
+    fast = make_solver("fast-downward", workers=2)
+    try:
+        assert isinstance(fast, FastDownwardSolver) and fast.name == "fast-downward" and fast.workers == 2
+    finally:
+        fast.close()
+
+
+@pytest.mark.parametrize("name", sorted(PROBLEMS))
+def test_verdicts_agree_with_unified_planning(fd: FastDownwardSolver, up_results: dict[str, SolveResult],
+                                              name: str) -> None:
+    problem, expected = PROBLEMS[name]
+    result = fd.solve(DOMAIN, problem, LIMIT_S)
+    assert result.status is expected, result.reason
+    assert up_results[name].status is expected, up_results[name].reason
+    assert result.engine == "fast-downward" and result.time_s > 0
+    if result.solved:
+        assert result.reason == ""
+        assert validate(problem, result.plan, up_results[name].plan) == [True, True]
+    else:
+        assert result.plan == () and result.reason
+
+
+def test_plans_use_the_expected_actions(fd: FastDownwardSolver) -> None:
+    fridge = fd.solve(DOMAIN, PROBLEMS["fridge"][0], LIMIT_S)
+    names = [a.name for a in fridge.plan]
+    assert GroundAction("open", ("agent_0", "fridge_1")) in fridge.plan
+    assert names.index("open") < names.index("pick_from_receptacle")
+    assert fd.solve(DOMAIN, PROBLEMS["already_true"][0], LIMIT_S).plan == ()
+
+
+def test_unsolvable_reasons_say_who_decided(fd: FastDownwardSolver) -> None:
+    by_translator = fd.solve(DOMAIN, PROBLEMS["open_table"][0], LIMIT_S)
+    assert by_translator.status is SolveStatus.UNSOLVABLE
+    assert "translator" in by_translator.reason and "relaxed" in by_translator.reason
+    by_search = fd.solve(DOMAIN, PROBLEMS["one_slot_shelf"][0], LIMIT_S)
+    assert by_search.status is SolveStatus.UNSOLVABLE and "search" in by_search.reason
+
+
+def test_bad_pddl_is_an_error_and_the_worker_survives(fd: FastDownwardSolver) -> None:
+    pids = fd.worker_pids()
+    broken = fd.solve("(define (domain household", PROBLEMS["move_cup"][0], LIMIT_S)
+    assert broken.status is SolveStatus.ERROR and "translator" in broken.reason and "parse" in broken.reason
+    undefined = kitchen(goal=[pos("no_such_predicate", "cup_1")])
+    result = fd.solve(DOMAIN, undefined, LIMIT_S)
+    assert result.status is SolveStatus.ERROR and "no_such_predicate" in result.reason
+    assert fd.solve(DOMAIN, PROBLEMS["move_cup"][0], LIMIT_S).solved
+    assert fd.worker_pids() == pids
+
+
+def test_memory_limit_applies_per_call(fd: FastDownwardSolver) -> None:
+    # Too little to run at all: the search fails (out of memory, or already while loading).
+    starved = fd.solve(DOMAIN, PROBLEMS["move_cup"][0], LIMIT_S, memory_limit_bytes=10 * 2**20)
+    assert starved.status is SolveStatus.ERROR and starved.reason.startswith("search")
+    assert fd.solve(DOMAIN, PROBLEMS["move_cup"][0], LIMIT_S).solved
+
+
+@pytest.mark.parametrize(("code", "status", "words"), [
+    (11, SolveStatus.UNSOLVABLE, "proved unsolvable"),
+    (12, SolveStatus.UNSOLVABLE, "incomplete"),
+    (22, SolveStatus.ERROR, "out of memory"),
+    (23, SolveStatus.TIMEOUT, "out of time"),
+    (24, SolveStatus.ERROR, "out of memory"),
+    (32, SolveStatus.ERROR, "critical error"),
+    (-signal.SIGSEGV, SolveStatus.ERROR, "SIGSEGV"),
+    (0, SolveStatus.ERROR, "no plan"),  # exit 0 without a plan file is not a solution
+])
+def test_exit_codes_are_classified(tmp_path: Path, code: int, status: SolveStatus, words: str) -> None:
+    got, plan, reason = fast_downward._classify(code, "log line", str(tmp_path / "sas_plan"), 2**30)
+    assert (SolveStatus(got), plan) == (status, ())
+    assert words in reason
+
+
+def test_plan_file_comments_are_ignored(tmp_path: Path) -> None:
+    plan_file = tmp_path / "sas_plan"
+    plan_file.write_text("(navigate agent_0 kitchen_1 table_1)\n(open agent_0 table_1)\n"
+                         "; cost = 2 (unit cost)\n")
+    got, plan, _ = fast_downward._classify(0, "", str(plan_file), 2**30)
+    assert SolveStatus(got) is SolveStatus.SOLVED
+    assert plan == (GroundAction("navigate", ("agent_0", "kitchen_1", "table_1")),
+                    GroundAction("open", ("agent_0", "table_1")))
+
+
+def test_call_directories_are_removed(fd: FastDownwardSolver) -> None:
+    for name in ("move_cup", "open_table", "already_true"):
+        fd.solve(DOMAIN, PROBLEMS[name][0], LIMIT_S)
+    fd.solve(DOMAIN, PROBLEMS["move_cup"][0], 0.001)
+    assert call_dirs(fd) == []
+
+
+# ---------------------------------------------------------------------------------- time-outs and crashes
+
+
+def test_tiny_time_limit_times_out(fd: FastDownwardSolver) -> None:
+    result = fd.solve(DOMAIN, rearrange(6), 0.001)
+    assert result.status is SolveStatus.TIMEOUT and result.plan == () and "time limit" in result.reason
+    assert result.time_s < 1.0
+    assert stray_processes(fd) == []
+
+
+def test_search_time_out_kills_the_search(blind: FastDownwardSolver) -> None:
+    result = blind.solve(DOMAIN, rearrange(6), 1.0)
+    assert result.status is SolveStatus.TIMEOUT and "search" in result.reason, result.reason
+    assert result.time_s < 1.0 + blind.grace_s
+    assert wait_until(lambda: stray_processes(blind) == [], 2.0), stray_processes(blind)
+    assert call_dirs(blind) == []
+    assert blind.solve(DOMAIN, PROBLEMS["move_cup"][0], LIMIT_S).solved
+
+
+def test_killed_worker_is_an_error_and_is_replaced(blind: FastDownwardSolver) -> None:
+    [worker] = blind.worker_pids()
+    results: list[SolveResult] = []
+    caller = threading.Thread(target=lambda: results.append(blind.solve(DOMAIN, rearrange(6), LIMIT_S)))
+    caller.start()
+    assert wait_until(lambda: search_running(blind)), "search never started"
+    os.kill(worker, signal.SIGKILL)
+    caller.join(10)
+    [result] = results
+    assert result.status is SolveStatus.ERROR and "died" in result.reason, result.reason
+    # The orphaned search dies with its worker (parent-death signal).
+    assert wait_until(lambda: stray_processes(blind) == [], 3.0), stray_processes(blind)
+    assert blind.worker_pids() and blind.worker_pids() != [worker]
+    assert blind.solve(DOMAIN, PROBLEMS["move_cup"][0], LIMIT_S).solved
+
+
+def test_unresponsive_worker_is_killed_by_the_watchdog() -> None:
+    with FastDownwardSolver(workers=1, grace_s=0.3) as solver:
+        assert solver.solve(DOMAIN, PROBLEMS["move_cup"][0], LIMIT_S).solved  # worker is up
+        [worker] = solver.worker_pids()
+        os.kill(worker, signal.SIGSTOP)  # it can neither answer nor handle its time limit
+        result = solver.solve(DOMAIN, PROBLEMS["move_cup"][0], 0.3)
+        assert result.status is SolveStatus.TIMEOUT and "did not answer" in result.reason
+        assert result.time_s < 0.3 + 0.3 + 2.5
+        assert solver.worker_pids() != [worker]
+        assert solver.solve(DOMAIN, PROBLEMS["move_cup"][0], LIMIT_S).solved
+        assert stray_processes(solver) == []
+
+
+# ---------------------------------------------------------------------------------- concurrency and clean-up
+
+
+def test_concurrent_calls_from_four_threads(fd: FastDownwardSolver) -> None:
+    names = sorted(PROBLEMS) * 2
+    results: dict[int, SolveResult] = {}
+    errors: list[BaseException] = []
+
+    def run(thread_index: int) -> None:
+        try:
+            for i in range(thread_index, len(names), 4):
+                results[i] = fd.solve(DOMAIN, PROBLEMS[names[i]][0], LIMIT_S)
+        except BaseException as exc:  # pragma: no cover - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=run, args=(t,)) for t in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert not errors
+    assert len(results) == len(names)
+    for i, name in enumerate(names):
+        assert results[i].status is PROBLEMS[name][1], (name, results[i].reason)
+    assert len(fd.worker_pids()) == 2
+    assert call_dirs(fd) == []
+
+
+def test_workers_run_calls_in_parallel() -> None:
+    """Two searches that each run into a 1 s limit take about 1 s together, not 2 s."""
+    with FastDownwardSolver(workers=2, search="astar(blind())") as solver:
+        assert solver.wait_until_ready(30)  # start-up is not what this times
+        results: list[SolveResult] = []
+        threads = [threading.Thread(target=lambda: results.append(solver.solve(DOMAIN, rearrange(6), 1.0)))
+                   for _ in range(2)]
+        start = time.perf_counter()
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(10)
+        elapsed = time.perf_counter() - start
+        assert [r.status for r in results] == [SolveStatus.TIMEOUT] * 2
+        assert elapsed < 1.8
+
+
+def test_close_stops_in_flight_calls_and_leaves_nothing() -> None:
+    solver = FastDownwardSolver(workers=2, search="astar(blind())")
+    results: list[SolveResult] = []
+    caller = threading.Thread(target=lambda: results.append(solver.solve(DOMAIN, rearrange(6), LIMIT_S)))
+    caller.start()
+    assert wait_until(lambda: search_running(solver)), "search never started"
+    root = solver.root
+    solver.close()
+    caller.join(10)
+    assert [r.status for r in results] == [SolveStatus.ERROR] and "closed" in results[0].reason
+    assert stray_processes(solver) == []
+    assert not Path(root).exists()
+    solver.close()  # idempotent
+    after = solver.solve(DOMAIN, PROBLEMS["move_cup"][0], LIMIT_S)
+    assert after.status is SolveStatus.ERROR and "closed" in after.reason
