@@ -68,23 +68,25 @@
     :effect (and (not (agent_at ?a ?from)) (agent_at ?a ?to)))
 
   ; ------------------------------------------------------------------ pick and place
-  ; Picking takes the item off its support and breaks every next_to relation it is in.
+  ; Picking takes the item off its support and breaks the next_to relations it has there
+; (next_to always names the support the two items share, so one quantified variable
+; suffices; two would make grounding cubic in the number of objects).
   (:action pick_from_surface
     :parameters (?a - agent ?o - item ?s - thing)
     :precondition (and (agent_at ?a ?o) (handempty ?a) (item_on_surface ?o ?s))
     :effect (and (holding ?a ?o) (not (handempty ?a)) (not (item_on_surface ?o ?s))
-                 (forall (?y - physobj ?z - physobj)
-                   (and (when (next_to ?o ?y ?z) (not (next_to ?o ?y ?z)))
-                        (when (next_to ?y ?o ?z) (not (next_to ?y ?o ?z)))))))
+                 (forall (?y - physobj)
+                   (and (when (next_to ?o ?y ?s) (not (next_to ?o ?y ?s)))
+                        (when (next_to ?y ?o ?s) (not (next_to ?y ?o ?s)))))))
 
   (:action pick_from_receptacle
     :parameters (?a - agent ?o - item ?r - thing)
     :precondition (and (agent_at ?a ?o) (handempty ?a) (item_in_receptacle ?o ?r)
                        (or (not (can_be_opened ?r)) (is_open ?r)))
     :effect (and (holding ?a ?o) (not (handempty ?a)) (not (item_in_receptacle ?o ?r))
-                 (forall (?y - physobj ?z - physobj)
-                   (and (when (next_to ?o ?y ?z) (not (next_to ?o ?y ?z)))
-                        (when (next_to ?y ?o ?z) (not (next_to ?y ?o ?z)))))))
+                 (forall (?y - physobj)
+                   (and (when (next_to ?o ?y ?r) (not (next_to ?o ?y ?r)))
+                        (when (next_to ?y ?o ?r) (not (next_to ?y ?o ?r)))))))
 
   ; A surface marked can_only_place_one_object takes an item only while it is empty.
   (:action place_on_surface

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
+from functools import cached_property
 
 from planner.atoms import Atom, Literal, format_atom
 
@@ -43,7 +44,7 @@ class PlanningProblem:
             f"  (:objects\n    {objects})\n  (:init\n    {init})\n  (:goal (and {goal})))\n"
         )
 
-    @property
+    @cached_property
     def key(self) -> str:
-        """Content hash: identical subproblems share one cache entry."""
+        """Content hash: identical subproblems share one cache entry (computed once per problem)."""
         return hashlib.sha1(self.to_pddl().encode()).hexdigest()

@@ -7,9 +7,7 @@ the CLI and reward workers should not pay that on start-up.
 
 from __future__ import annotations
 
-from typing import Union
-
-SExpr = Union[str, list["SExpr"]]
+SExpr = str | list["SExpr"]
 
 
 class SExprError(ValueError):
@@ -75,3 +73,10 @@ def typed_list(items: list[SExpr]) -> list[tuple[str, str]]:
         i += 1
     out.extend((name, "object") for name in pending)
     return out
+
+
+def render(expr: SExpr) -> str:
+    """Write an s-expression back as PDDL text (one line; comments are not kept)."""
+    if isinstance(expr, str):
+        return expr
+    return "(" + " ".join(render(e) for e in expr) + ")"

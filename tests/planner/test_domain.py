@@ -525,7 +525,7 @@ def test_pick_clears_next_to_in_both_directions(pick: str, support: str) -> None
     state = SymbolicState(OBJECTS, atoms(f"""
         (agent_at agent_0 apple_14) (handempty agent_0) ({support} apple_14 table_3)
         (next_to apple_14 cup_12 table_3) (next_to mug_13 apple_14 table_3)
-        (next_to apple_14 sponge_15 fridge_4) (next_to cup_12 mug_13 table_3)"""))
+        (next_to cup_12 mug_13 table_3)"""))
     after = SIM.apply(state, act(f"({pick} agent_0 apple_14 table_3)"))
     assert not any(a[0] == "next_to" and "apple_14" in a for a in after.atoms)
     assert after.holds(("next_to", "cup_12", "mug_13", "table_3"))
