@@ -1,0 +1,166 @@
+"""The `tgpo` command line.
+
+Exit codes: 0 when a command ran (whatever the verdict), 2 on unusable input (a scene
+that does not read, a missing file, an invalid goal specification), with the error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from scenes.graph import SceneGraphError
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+
+
+class UsageError(Exception):
+    """Unusable input: reported on stderr with exit code 2, never as a traceback."""
+
+
+def _read_text(path: str, what: str) -> str:
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except OSError as e:
+        raise UsageError(f"cannot read {what} {path}: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise UsageError(f"{what} {path} is not UTF-8 text") from None
+
+
+# ---------------------------------------------------------------------- tgpo verify
+def cmd_verify(args: argparse.Namespace) -> int:
+    from planner.goals import GoalSpec, GoalSpecError
+    from planner.state import object_types
+    from planner.verifier import Verifier
+    from scenes.reader import read_scene
+
+    try:
+        graph = read_scene(args.scene).graph
+    except SceneGraphError as e:
+        raise UsageError(f"scene {args.scene}: {e}") from None
+    output_text = _read_text(args.output, "policy output")
+    goal = None
+    if args.goal:
+        try:
+            goal = GoalSpec.load(args.goal, object_types=object_types(graph))
+        except GoalSpecError as e:
+            raise UsageError(f"goal {args.goal}: {e}") from None
+    with Verifier(engine=args.engine, time_limit_s=args.time_limit) as verifier:
+        result = verifier.verify(graph, output_text, goal)
+    if args.json:
+        print(json.dumps(result.to_dict(include_state=args.final_state), indent=2))
+    else:
+        _print_verification(result)
+    return EXIT_OK
+
+
+def _print_verification(result) -> None:  # type: ignore[no-untyped-def]
+    if not result.parsed:
+        print("Policy output does not parse:")
+        for err in result.errors:
+            print(f"  - {err}")
+    for sub in result.subgoals:
+        print(f"[{sub.status:>10}] {sub.index}. {sub.description}  ({sub.time_s * 1000:.0f} ms)")
+        print(f"             goal: {', '.join(sub.goal)}")
+        if sub.reason:
+            print(f"             reason: {sub.reason}")
+        for action in sub.plan:
+            print(f"               {action}")
+    print()
+    print(f"Plan ({len(result.plan)} actions):")
+    for i, action in enumerate(result.plan, 1):
+        print(f"  {i:3d}. {action}")
+    r_comp = "n/a (no goal given)" if result.r_comp is None else f"{result.r_comp:.3f}"
+    print()
+    print(f"feasible: {result.feasible}   R_feas = {result.r_feas:.0f}   R_comp = {r_comp}   "
+          f"R = {result.reward:.3f}   ({result.time_s:.2f} s)")
+
+
+# ---------------------------------------------------------------------- tgpo scene check
+def cmd_scene_check(args: argparse.Namespace) -> int:
+    from planner.state import unmapped_states
+    from scenes.reader import read_scene
+
+    try:
+        read = read_scene(args.scene)
+    except SceneGraphError as e:
+        if args.json:
+            print(json.dumps({"valid": False, "errors": e.problems, "normalisations": []}, indent=2))
+        else:
+            print(f"{args.scene}: INVALID ({len(e.problems)} problems)")
+            for p in e.problems:
+                print(f"  - {p}")
+        return EXIT_BAD_INPUT
+    graph = read.graph
+    unmapped = unmapped_states(graph)
+    if args.json:
+        print(json.dumps({
+            "valid": True, "errors": [],
+            "normalisations": [str(n) for n in read.report],
+            "unmapped_states": [f"{u.entity}.{u.key}" for u in unmapped],
+            "counts": {"rooms": len(graph.rooms), "furnitures": len(graph.furnitures),
+                       "objects": len(graph.objects), "links": len(graph.links)},
+        }, indent=2))
+        return EXIT_OK
+    print(f"{args.scene}: valid — {len(graph.rooms)} rooms, {len(graph.furnitures)} furniture, "
+          f"{len(graph.objects)} objects, {len(graph.links)} links")
+    print(f"Normalisations ({len(read.report)}):")
+    for n in read.report:
+        print(f"  - {n}")
+    if unmapped:
+        print(f"State keys with no predicate in the domain, ignored by the planner ({len(unmapped)}):")
+        for u in unmapped:
+            print(f"  - {u.entity}: {u.key}")
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tgpo", description="tgpo-embodied: household instructions to verified robot plans.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("verify", help="verify a policy output on a scene: subgoal feasibility, plan, reward",
+                       description="Parse a policy output (decomposition trace + subgoal grounding), solve "
+                                   "each subgoal incrementally with the planner and report the plan and "
+                                   "R = R_feas * R_comp.")
+    p.add_argument("--scene", required=True, help="scene graph JSON file")
+    p.add_argument("--output", required=True, help="policy output text file")
+    p.add_argument("--goal", help="goal specification JSON (for R_comp); without it R = R_feas")
+    p.add_argument("--engine", default="fast-downward",
+                   help="planner: fast-downward (default) or any unified-planning one-shot engine name")
+    p.add_argument("--time-limit", type=float, default=10.0, help="seconds per planner call (default 10)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the report")
+    p.add_argument("--final-state", action="store_true", help="with --json, include the final state's atoms")
+    p.set_defaults(func=cmd_verify)
+
+    scene = sub.add_parser("scene", help="scene-graph tools", description="Scene-graph tools.")
+    scene_sub = scene.add_subparsers(dest="scene_command", required=True, metavar="COMMAND")
+    c = scene_sub.add_parser("check", help="read and validate a scene graph; list what was normalised",
+                             description="Read a scene graph, report every normalisation applied to it "
+                                         "and every validation problem. Exit 2 when it is invalid.")
+    c.add_argument("scene", help="scene graph JSON file")
+    c.add_argument("--json", action="store_true", help="print a JSON object")
+    c.set_defaults(func=cmd_scene_check)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except UsageError as e:
+        print(f"tgpo: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("tgpo: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
