@@ -88,3 +88,16 @@ def make_solver(engine: str = "fast-downward", *, workers: int = 1) -> Solver:
     from planner.up_solver import UnifiedPlanningSolver
 
     return UnifiedPlanningSolver(engine)
+
+
+def available_engines() -> list[str]:
+    """Engine names `make_solver` accepts: the fast path, and unified-planning's one-shot planners.
+
+    Used to reject a misspelt `--engine` up front instead of failing every subgoal.
+    """
+    from unified_planning.engines.mixins.oneshot_planner import OneshotPlannerMixin
+    from unified_planning.shortcuts import get_environment
+
+    factory = get_environment().factory
+    names = [name for name in factory.engines if issubclass(factory.engine(name), OneshotPlannerMixin)]
+    return ["fast-downward", *(f"up:{n}" for n in names), *(n for n in names if n != "fast-downward")]

@@ -63,6 +63,8 @@ def test_unusable_input_exits_two_with_a_message(capsys, tmp_path):
     assert main(["verify", "--scene", SCENE, "--output", OUTPUT, "--goal", str(bad_goal)]) == 2
     assert "no_such_thing_1" in capsys.readouterr().err
     assert main(["verify", "--scene", SCENE, "--output", str(tmp_path / "nope.txt")]) == 2
+    assert main(["verify", "--scene", SCENE, "--output", OUTPUT, "--engine", "fast-dowward"]) == 2
+    assert "unknown planner engine 'fast-dowward'" in capsys.readouterr().err
 
 
 def test_scene_check_reports_normalisations_and_problems(capsys, tmp_path, tgpo_demo_dir):

@@ -11,8 +11,12 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from scenes.graph import SceneGraphError
+
+if TYPE_CHECKING:
+    from planner.verifier import VerificationResult
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -34,10 +38,13 @@ def _read_text(path: str, what: str) -> str:
 # ---------------------------------------------------------------------- tgpo verify
 def cmd_verify(args: argparse.Namespace) -> int:
     from planner.goals import GoalSpec, GoalSpecError
+    from planner.solver import available_engines
     from planner.state import object_types
     from planner.verifier import Verifier
     from scenes.reader import read_scene
 
+    if args.engine != "fast-downward" and args.engine not in (engines := available_engines()):
+        raise UsageError(f"unknown planner engine {args.engine!r}; available: {', '.join(engines)}")
     try:
         graph = read_scene(args.scene).graph
     except SceneGraphError as e:
@@ -58,7 +65,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _print_verification(result) -> None:  # type: ignore[no-untyped-def]
+def _print_verification(result: VerificationResult) -> None:
     if not result.parsed:
         print("Policy output does not parse:")
         for err in result.errors:
@@ -132,7 +139,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output", required=True, help="policy output text file")
     p.add_argument("--goal", help="goal specification JSON (for R_comp); without it R = R_feas")
     p.add_argument("--engine", default="fast-downward",
-                   help="planner: fast-downward (default) or any unified-planning one-shot engine name")
+                   help="planner: fast-downward (default, fast in-process path) or any unified-planning "
+                        "one-shot engine name; 'up:NAME' forces the unified-planning path")
     p.add_argument("--time-limit", type=float, default=10.0, help="seconds per planner call (default 10)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the report")
     p.add_argument("--final-state", action="store_true", help="with --json, include the final state's atoms")
