@@ -3,20 +3,23 @@
 unified-planning's Fast Downward engine runs FD's driver script per call, which starts a
 Python interpreter for the driver and another for the translator: about 0.2 s before
 any planning happens, against a few tens of milliseconds of real work on the verifier's
-small problems. Here a small pool of persistent worker processes imports the
-translator once; a call translates in-process in a worker and runs only the C++ search
-binary as a subprocess, with the same search configuration as the driver's `lama-first`
-alias, so verdicts match the driver's.
+small problems. Here a small pool of persistent worker processes (`planner.fd_worker`)
+imports the translator once; a call translates in-process in a worker and runs only the
+C++ search binary as a subprocess, with the same search configuration as the driver's
+`lama-first` alias, so verdicts match the driver's.
 
 Why processes and not threads: the translator keeps module-level state (options,
 counters) and is pure Python, so it neither runs in parallel in threads nor can be
 interrupted safely from outside; a worker that runs away can simply be killed. Workers
-are started with the "spawn" method, which is safe when the parent has threads (the
-verifier calls `solve` from several threads at once).
+are plain `python -m planner.fd_worker` subprocesses speaking a length-prefixed JSON
+protocol over their stdin/stdout pipes (see `planner.fd_worker`), not multiprocessing
+children: "spawn" re-imports the parent's `__main__` in every worker, which fails for
+`python -` and notebooks and costs the main script's imports per worker, and "fork" is
+unsafe in a parent with threads (the verifier calls `solve` from several at once).
 
 Time limits are enforced three times over: a SIGALRM timer in the worker interrupts the
-translator, the search subprocess gets the remaining time as its subprocess time-out
-(its process group is killed when it runs over), and the calling thread stops waiting
+translator, the search subprocess is killed with its process group when it runs over the
+remaining time, and the calling thread stops waiting for the reply (a poll on the pipe)
 after the limit plus a grace period, kills the worker and starts a fresh one.
 """
 
@@ -24,31 +27,27 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import ctypes
 import functools
-import gc
 import importlib
 import importlib.resources
 import importlib.util
-import io
 import math
-import multiprocessing
 import os
 import queue
-import resource
+import select
 import shutil
 import signal
+import site
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 import weakref
-from collections.abc import Iterator
-from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
+from planner import fd_worker
 from planner.atoms import GroundAction
 from planner.problem import PlanningProblem
 from planner.solver import SolveResult, SolveStatus
@@ -62,28 +61,10 @@ STARTUP_TIMEOUT_S = 60.0
 _DRIVER_MODULE = "_tgpo_fd_driver"
 _driver_lock = threading.Lock()
 _BINARY = "downward/builds/release/bin/downward"
-
-# Exit codes of Fast Downward's search component, as in driver/returncodes.py.
-_PLAN_FOUND = (0, 1, 2, 3)
-_EXIT_CODE_NAMES = {
-    10: "translate unsolvable",
-    11: "search unsolvable",
-    12: "search unsolved incomplete",
-    13: "search unsolvable within bound",
-    20: "translate out of memory",
-    21: "translate out of time",
-    22: "search out of memory",
-    23: "search out of time",
-    24: "search out of memory and time",
-    30: "translate critical error",
-    31: "translate input error",
-    32: "search critical error",
-    33: "search input error",
-    34: "search unsupported",
-    35: "driver critical error",
-    36: "driver input error",
-    37: "driver unsupported",
-}
+_LOG_TAIL_BYTES = 4096
+"""How much of a dead worker's log its error message quotes from (the last lines of it)."""
+_LOG_LIMIT_BYTES = 1 << 20
+"""A worker's log is emptied when it grows past this (stray output of a chatty library)."""
 
 
 # ---------------------------------------------------------------------------------- locating FD
@@ -155,426 +136,291 @@ def lama_first_search() -> str:
     return options[1]
 
 
-# ---------------------------------------------------------------------------------- worker side
-# Everything below up to the parent side runs inside a worker process.
-
-_Reply = tuple[str, tuple[GroundAction, ...], str]
-"""What a worker sends back: (SolveStatus value, plan, reason)."""
-
-_current_search: subprocess.Popen[bytes] | None = None
-_alarm_armed = False
-_PR_SET_PDEATHSIG = 1
+# ---------------------------------------------------------------------------------- worker processes
 
 
-class _Deadline(BaseException):
-    """Raised by the SIGALRM handler; a BaseException so the translator cannot swallow it."""
+def _worker_command(work_dir: str, downward: str) -> list[str]:
+    """The command line of a worker process: this interpreter, the worker module, no `__main__` of ours."""
+    if not sys.executable:
+        raise RuntimeError("sys.executable is unknown, so no worker interpreter can be started")
+    return [sys.executable, "-m", "planner.fd_worker", "--work-dir", work_dir, "--downward", downward,
+            "--parent-pid", str(os.getpid())]
 
 
-class _TrivialTask(BaseException):
-    """The translator decided the task without search (unreachable goal or goal already true)."""
+def _worker_env() -> dict[str, str] | None:
+    """The worker's environment: the parent's, plus a PYTHONPATH entry only where one is needed.
 
-    def __init__(self, solvable: bool, message: str) -> None:
-        super().__init__(message)
-        self.solvable = solvable
-        self.message = message
-
-
-def _on_alarm(signum: int, frame: Any) -> None:
-    if _alarm_armed:
-        raise _Deadline
-
-
-def _on_sigterm(signum: int, frame: Any) -> None:
-    """Stop at once, but reap a running search first so that it does not outlive the worker."""
-    proc = _current_search
-    if proc is not None and proc.returncode is None:
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        with contextlib.suppress(ChildProcessError, OSError):
-            os.waitpid(proc.pid, 0)
-    os._exit(0)
-
-
-@functools.lru_cache(maxsize=1)
-def _libc() -> Any:
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        return ctypes.CDLL(None, use_errno=True)
-    except OSError:
-        return None
-
-
-def _prepare_search_child(memory_limit_bytes: int, worker_pid: int) -> None:
-    """Runs in the forked search process before exec (the worker has no threads, so this is safe).
-
-    PDEATHSIG kills the search if the worker dies without reaping it (SIGKILL, crash);
-    the getppid check closes the race where the worker died before prctl ran.
+    Workers run in their own (empty) working directory, so that a `fast_downward` or
+    `planner` folder in the caller's directory cannot shadow the installed packages. A
+    parent that imported `planner` from such a directory or a hand-made `sys.path` entry
+    (an uninstalled checkout) would leave its workers unable to import it, so that entry
+    is passed on; a site directory or an import hook (an editable install) is found by
+    the worker's own interpreter already, and prepending site-packages to PYTHONPATH
+    would put it before the standard library.
     """
-    libc = _libc()
-    if libc is not None:
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    if os.getppid() != worker_pid:
-        os._exit(70)
-    if memory_limit_bytes > 0:
-        resource.setrlimit(resource.RLIMIT_AS, (memory_limit_bytes, memory_limit_bytes))
-
-
-class _Translator:
-    """FD's translator, imported once per worker and run in-process."""
-
-    def __init__(self) -> None:
-        from fast_downward.translate import main, normalize, options, pddl_parser
-
-        self._main = main
-        self._normalize = normalize
-        self._pddl_parser = pddl_parser
-        # Options only carry the input file names (which we pass explicitly) and the
-        # translator's defaults, which are what the driver uses for lama-first.
-        options.set_options(["domain.pddl", "problem.pddl"])
-
-        # The translator answers tasks it decides itself (no relaxed plan, goal violating a
-        # mutex, empty goal) by building a trivial SAS task for the search; reporting them
-        # directly saves the search run and keeps the translator's own reason.
-        def unsolvable(message: str) -> Any:
-            raise _TrivialTask(False, message)
-
-        def solvable(message: str) -> Any:
-            raise _TrivialTask(True, message)
-
-        main.unsolvable_sas_task = unsolvable
-        main.solvable_sas_task = solvable
-
-    def translate(self, domain_path: str, problem_path: str, sas_path: str) -> None:
-        task = self._pddl_parser.open(domain_filename=domain_path, problem_filename=problem_path)
-        self._normalize.normalize(task)
-        sas_task = self._main.pddl_to_sas(task)
-        with open(sas_path, "w") as out:
-            sas_task.output(out)
-
-
-def _worker_main(conn: Connection, work_dir: str, downward: str) -> None:
-    """Serve solve requests until the parent sends None or goes away."""
-    # Own session: a Ctrl-C in the parent's terminal does not reach the workers (the
-    # parent closes them), and the parent can kill the worker's whole group.
-    with contextlib.suppress(OSError):
-        os.setsid()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _on_sigterm)
-    signal.signal(signal.SIGALRM, _on_alarm)
-    translator = _Translator()
-    _libc()
-    # The translator allocates many short-lived objects; collecting cycles while the
-    # worker is idle (after answering) instead of during a call keeps collections off
-    # the caller's clock. Freezing moves the imported modules out of the collector's way.
-    gc.collect()
-    gc.freeze()
-    conn.send(("ready", os.getpid()))
-    while True:
-        try:
-            request = conn.recv()
-        except (EOFError, OSError):
-            break
-        if request is None:
-            break
-        gc.disable()
-        try:
-            reply = _serve(translator, downward, work_dir, *request)
-        finally:
-            gc.enable()
-        try:
-            conn.send(reply)
-        except OSError:
-            break
-        gc.collect()
-    # Normally the parent removes this directory; this covers a parent that died.
-    shutil.rmtree(work_dir, ignore_errors=True)
-
-
-def _serve(translator: _Translator, downward: str, work_dir: str, domain_text: str, problem_text: str,
-           time_limit_s: float, memory_limit_bytes: int, search_options: tuple[str, ...]) -> _Reply:
-    """One call in a fresh directory under the worker's directory, removed afterwards."""
-    deadline = time.monotonic() + time_limit_s
-    call_dir = None
-    try:
-        call_dir = tempfile.mkdtemp(prefix="call-", dir=work_dir)
-        domain_path = os.path.join(call_dir, "domain.pddl")
-        problem_path = os.path.join(call_dir, "problem.pddl")
-        sas_path = os.path.join(call_dir, "output.sas")
-        with open(domain_path, "w") as f:
-            f.write(domain_text)
-        with open(problem_path, "w") as f:
-            f.write(problem_text)
-        with _translator_memory_cap(memory_limit_bytes):
-            decided = _translate(translator, domain_path, problem_path, sas_path, deadline, time_limit_s,
-                                 call_dir)
-        if decided is not None:
-            return decided
-        return _search(downward, search_options, call_dir, sas_path, deadline, time_limit_s,
-                       memory_limit_bytes)
-    except BaseException as exc:  # a worker must answer whatever happens
-        return SolveStatus.ERROR.value, (), f"worker: {type(exc).__name__}: {exc}"
-    finally:
-        if call_dir is not None:
-            shutil.rmtree(call_dir, ignore_errors=True)
-
-
-def _address_space_bytes() -> int | None:
-    try:
-        with open("/proc/self/statm") as f:
-            return int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
-    except (OSError, ValueError, IndexError):
+    entry = os.path.realpath(Path(fd_worker.__file__).parents[1])
+    site_dirs = [*getattr(site, "getsitepackages", list)(), getattr(site, "getusersitepackages", str)()]
+    if entry in {os.path.realpath(d) for d in site_dirs if d}:
         return None
-
-
-@contextlib.contextmanager
-def _translator_memory_cap(memory_limit_bytes: int) -> Iterator[None]:
-    """Let the translator grow the worker by at most `memory_limit_bytes` (soft RLIMIT_AS).
-
-    The translator's memory grows steeply with the number of objects in this domain; an
-    uncapped worker could take the machine down with it, a capped one gets a MemoryError,
-    which becomes an ERROR result. The cap is lifted again before the search starts.
-    """
-    current = _address_space_bytes() if memory_limit_bytes > 0 else None
-    if current is None:
-        yield
-        return
-    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
-    cap = current + memory_limit_bytes
-    if hard != resource.RLIM_INFINITY:
-        cap = min(cap, hard)
-    resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
-    try:
-        yield
-    finally:
-        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
-
-
-def _remaining(deadline: float) -> float:
-    return deadline - time.monotonic()
-
-
-def _translate(translator: _Translator, domain_path: str, problem_path: str, sas_path: str,
-               deadline: float, time_limit_s: float, call_dir: str) -> _Reply | None:
-    """Run the translator under the time limit; a reply if that already decides the call."""
-    global _alarm_armed
-    timed = math.isfinite(deadline)
-    if timed and _remaining(deadline) <= 0:
-        return SolveStatus.TIMEOUT.value, (), f"time limit of {time_limit_s:g} s reached before translation"
-    log = io.StringIO()
-    try:
-        if timed:
-            _alarm_armed = True
-            signal.setitimer(signal.ITIMER_REAL, max(_remaining(deadline), 1e-6))
-        try:
-            with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
-                translator.translate(domain_path, problem_path, sas_path)
-        finally:
-            _alarm_armed = False
-            signal.setitimer(signal.ITIMER_REAL, 0)
-    except _Deadline:
-        return SolveStatus.TIMEOUT.value, (), f"translator exceeded the time limit of {time_limit_s:g} s"
-    except _TrivialTask as decided:
-        if decided.solvable:
-            return SolveStatus.SOLVED.value, (), ""
-        return SolveStatus.UNSOLVABLE.value, (), f"translator: {decided.message}"
-    except MemoryError:
-        return SolveStatus.ERROR.value, (), "translator ran out of memory"
-    except (Exception, SystemExit) as exc:
-        message = str(exc).replace(call_dir + os.sep, "")
-        if not message:  # e.g. a failed assertion: the translator's last output says more
-            message = f"{type(exc).__name__} after: {_log_tail(log.getvalue(), 3)}"
-        return SolveStatus.ERROR.value, (), f"translator: {message}"
-    return None
-
-
-def _search(downward: str, search_options: tuple[str, ...], call_dir: str, sas_path: str,
-            deadline: float, time_limit_s: float, memory_limit_bytes: int) -> _Reply:
-    """Run the search binary on output.sas with the remaining time, as the driver would."""
-    global _current_search
-    timeout = _remaining(deadline) if math.isfinite(deadline) else None
-    if timeout is not None and timeout <= 0:
-        return SolveStatus.TIMEOUT.value, (), f"time limit of {time_limit_s:g} s reached after translation"
-    plan_path = os.path.join(call_dir, "sas_plan")
-    cmd = [downward, *search_options, "--internal-plan-file", plan_path]
-    with open(sas_path, "rb") as sas_in:
-        proc = subprocess.Popen(
-            cmd, stdin=sas_in, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=call_dir,
-            start_new_session=True,
-            preexec_fn=functools.partial(_prepare_search_child, memory_limit_bytes, os.getpid()))
-    _current_search = proc
-    try:
-        try:
-            out, _ = proc.communicate(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            with contextlib.suppress(ProcessLookupError, PermissionError):
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
-            return SolveStatus.TIMEOUT.value, (), f"search exceeded the time limit of {time_limit_s:g} s"
-    finally:
-        _current_search = None
-    return _classify(proc.returncode, out.decode(errors="replace"), plan_path, memory_limit_bytes)
-
-
-def _log_tail(log: str, lines: int = 8) -> str:
-    kept = [line for line in log.splitlines() if line.strip()][-lines:]
-    return " | ".join(kept)
-
-
-def _classify(returncode: int, log: str, plan_path: str, memory_limit_bytes: int) -> _Reply:
-    """Map the search's exit code to a verdict (see driver/returncodes.py)."""
-    name = _EXIT_CODE_NAMES.get(returncode, "unknown exit code")
-    if returncode in _PLAN_FOUND:
-        plan = _read_plan(plan_path)
-        if plan is not None:
-            return SolveStatus.SOLVED.value, plan, ""
-        return SolveStatus.ERROR.value, (), f"search exited with code {returncode} but wrote no plan"
-    if returncode in (10, 11):
-        return SolveStatus.UNSOLVABLE.value, (), f"search: proved unsolvable (exit code {returncode})"
-    if returncode == 12:
-        return (SolveStatus.UNSOLVABLE.value, (),
-                "search: no plan found, search space exhausted by an incomplete search (exit code 12)")
-    if returncode == 13:
-        return SolveStatus.UNSOLVABLE.value, (), "search: unsolvable within the cost bound (exit code 13)"
-    if returncode in (21, 23):
-        return SolveStatus.TIMEOUT.value, (), f"search: {name} (exit code {returncode})"
-    if returncode in (20, 22, 24):
-        limit = f"{memory_limit_bytes / 2**20:.0f} MiB" if memory_limit_bytes > 0 else "none"
-        return (SolveStatus.ERROR.value, (),
-                f"search: {name} (exit code {returncode}, memory limit {limit})")
-    if returncode < 0:
-        try:
-            signame = signal.Signals(-returncode).name
-        except ValueError:
-            signame = str(-returncode)
-        if -returncode == signal.SIGXCPU:
-            return SolveStatus.TIMEOUT.value, (), "search: CPU time limit (SIGXCPU)"
-        return SolveStatus.ERROR.value, (), f"search killed by signal {signame}: {_log_tail(log)}"
-    return SolveStatus.ERROR.value, (), f"search: {name} (exit code {returncode}): {_log_tail(log)}"
-
-
-def _read_plan(plan_path: str) -> tuple[GroundAction, ...] | None:
-    """The plan file's actions; FD ends it with a `; cost = ...` comment line."""
-    try:
-        with open(plan_path) as f:
-            lines = f.read().splitlines()
-    except FileNotFoundError:
+    if entry not in {os.path.realpath(p or os.curdir) for p in sys.path}:
         return None
-    return tuple(GroundAction.parse(line) for line in lines
-                 if line.strip() and not line.lstrip().startswith(";"))
-
-
-# ---------------------------------------------------------------------------------- parent side
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (entry, env.get("PYTHONPATH")) if p)
+    return env
 
 
 class _Worker:
-    """One worker process, its pipe and its directory; used by one thread at a time."""
+    """One worker process, its two pipes, its log and its directory; used by one thread at a time.
 
-    def __init__(self, ctx: Any, root: str, index: int, downward: str) -> None:
+    The pipes are raw non-blocking fds owned here (not Popen's file objects), so that
+    every read and write can wait with a time-out (poll) and a forked child of the parent
+    can close its copies without touching anyone's file objects (see `abandon`).
+    """
+
+    def __init__(self, root: str, index: int, downward: str) -> None:
         self.dir = tempfile.mkdtemp(prefix=f"worker{index}-", dir=root)
-        self.conn, child_conn = ctx.Pipe()
-        self.process = ctx.Process(target=_worker_main, args=(child_conn, self.dir, downward),
-                                   name=f"fast-downward-worker-{index}", daemon=True)
+        self._to_worker = self._from_worker = -1
+        self._log: IO[bytes] | None = None
+        child_ends: list[int] = []
         try:
-            self.process.start()
+            # Unlinked at once: the worker's stray output and tracebacks are kept for error
+            # messages without ever leaving a file behind.
+            self._log = tempfile.TemporaryFile(dir=root)  # noqa: SIM115 - closed by retire()
+            requests_r, self._to_worker = os.pipe()
+            child_ends.append(requests_r)
+            self._from_worker, replies_w = os.pipe()
+            child_ends.append(replies_w)
+            self.process = subprocess.Popen(
+                _worker_command(self.dir, downward), stdin=requests_r, stdout=replies_w, stderr=self._log,
+                cwd=self.dir, env=_worker_env(), start_new_session=True)
         except BaseException:
-            self.conn.close()
+            self._close_pipes()
+            if self._log is not None:
+                self._log.close()
             shutil.rmtree(self.dir, ignore_errors=True)
             raise
         finally:
-            child_conn.close()
-        self._pid: int | None = self.process.pid
+            for fd in child_ends:
+                os.close(fd)
+        os.set_blocking(self._to_worker, False)
+        os.set_blocking(self._from_worker, False)
+        self._pid: int = self.process.pid
         self.ready = False
         self._ready_lock = threading.Lock()
         self._retire_lock = threading.Lock()
         self._retired = False
 
     @property
-    def pid(self) -> int | None:
+    def pid(self) -> int:
         return self._pid
+
+    # ------------------------------------------------------------------ protocol
+
+    def send(self, message: dict[str, Any], deadline: float | None) -> None:
+        """Write one message; TimeoutError if the worker does not take it by `deadline`.
+
+        Non-blocking writes: a worker that stopped reading (stopped, stuck) must not block
+        the caller once the message is larger than the pipe's buffer.
+        """
+        view = memoryview(fd_worker.encode(message))
+        while view:
+            try:
+                view = view[os.write(self._to_worker, view):]
+            except BlockingIOError:
+                self._wait(self._to_worker, select.POLLOUT, deadline)
+
+    def receive(self, deadline: float | None) -> dict[str, Any] | None:
+        """The next message, or None if the worker closed its end (it died or exited).
+
+        TimeoutError if no complete message arrived by `deadline`; ValueError if the stream
+        is corrupted, including a message cut off by a time-out, after which the stream
+        cannot be trusted to be in step any more.
+        """
+        header = self._read_exact(fd_worker.HEADER.size, deadline, started=False)
+        if header is None:
+            return None
+        payload = self._read_exact(fd_worker.payload_length(header), deadline, started=True)
+        return None if payload is None else fd_worker.decode(payload)
+
+    def _read_exact(self, n: int, deadline: float | None, *, started: bool) -> bytes | None:
+        buf = bytearray()
+        while len(buf) < n:
+            try:
+                chunk = os.read(self._from_worker, n - len(buf))
+            except BlockingIOError:
+                try:
+                    self._wait(self._from_worker, select.POLLIN, deadline)
+                except TimeoutError:
+                    if started or buf:
+                        raise ValueError("time-out in the middle of a message") from None
+                    raise
+                continue
+            if not chunk:
+                return None
+            buf += chunk
+        return bytes(buf)
+
+    @staticmethod
+    def _wait(fd: int, events: int, deadline: float | None) -> None:
+        """Until `fd` is ready for `events` or has an error/hang-up (the next I/O call reports which)."""
+        poller = select.poll()
+        poller.register(fd, events)
+        while True:
+            timeout_ms = None if deadline is None else max(0, math.ceil((deadline - time.monotonic()) * 1000))
+            if poller.poll(timeout_ms):
+                return
+            if deadline is not None and time.monotonic() >= deadline:
+                raise TimeoutError
 
     def wait_ready(self, timeout_s: float) -> str:
         """'' once the worker has imported the translator, else why it did not.
 
         Locked because `FastDownwardSolver.wait_until_ready` may wait from another thread
-        than the worker's current user; once ready, only the user touches the pipe.
+        than the worker's current user; once ready, only the user touches the pipes.
         """
         with self._ready_lock:
             if self.ready:
                 return ""
             try:
-                if not self.conn.poll(timeout_s):
-                    return f"no answer within {timeout_s:g} s"
-                message = self.conn.recv()
-            except (EOFError, OSError):
+                message = self.receive(time.monotonic() + timeout_s)
+            except TimeoutError:
+                return f"no answer within {timeout_s:g} s"
+            except (OSError, ValueError) as exc:
+                return f"unreadable start-up message ({exc})"
+            if message is None:
                 return f"it exited during start-up ({self.exit_description()})"
-            if not (isinstance(message, tuple) and message and message[0] == "ready"):
-                return f"unexpected start-up message {message!r}"
+            if "error" in message:
+                return str(message["error"])
+            if "ready" not in message:
+                return f"unexpected start-up message {message!r:.200}"
             self.ready = True
             return ""
 
+    # ------------------------------------------------------------------ life cycle
+
     def exit_description(self) -> str:
-        self.process.join(1.0)
-        code = self.process.exitcode
+        """How the process ended, with the last lines of its log (a traceback, say) if any."""
+        try:
+            code = self.process.wait(1.0)
+        except subprocess.TimeoutExpired:
+            code = None
         if code is None:
-            return "still running"
-        if code < 0:
+            description = "still running"
+        elif code < 0:
             try:
-                return f"killed by {signal.Signals(-code).name}"
+                description = f"killed by {signal.Signals(-code).name}"
             except ValueError:
-                return f"killed by signal {-code}"
-        return f"exit code {code}"
+                description = f"killed by signal {-code}"
+        else:
+            description = f"exit code {code}"
+        tail = self.log_tail()
+        return f"{description}; its log ends: {tail}" if tail else description
+
+    def log_tail(self, lines: int = 3) -> str:
+        log = self._log
+        if log is None:
+            return ""
+        try:
+            fd = log.fileno()
+            size = os.fstat(fd).st_size
+            data = os.pread(fd, _LOG_TAIL_BYTES, max(0, size - _LOG_TAIL_BYTES))
+        except (OSError, ValueError):
+            return ""
+        kept = [line.strip() for line in data.decode(errors="replace").splitlines() if line.strip()]
+        return " | ".join(kept[-lines:])
+
+    def trim_log(self) -> None:
+        """Empty the log once it is over `_LOG_LIMIT_BYTES`; only its tail is ever quoted.
+
+        Called between calls, while the worker is idle. The worker's fds 1 and 2 share this
+        open file (and its offset), so seeking back here makes it write from the start again.
+        """
+        log = self._log
+        if log is None:
+            return
+        with contextlib.suppress(OSError, ValueError):
+            fd = log.fileno()
+            if os.fstat(fd).st_size > _LOG_LIMIT_BYTES:
+                os.ftruncate(fd, 0)
+                os.lseek(fd, 0, os.SEEK_SET)
 
     def signal_stop(self) -> None:
         """Ask the worker to stop now (it kills and reaps a running search first).
 
-        SIGCONT follows SIGTERM so that a stopped worker handles it too.
+        SIGCONT follows SIGTERM so that a stopped worker handles it too. `send_signal`
+        does nothing once the process has been reaped, so a reused pid is never hit.
         """
-        with contextlib.suppress(OSError, ValueError, AttributeError):
-            if self.process.is_alive():
-                self.process.terminate()
-                if self.pid is not None:
-                    os.kill(self.pid, signal.SIGCONT)
+        with contextlib.suppress(OSError):
+            self.process.send_signal(signal.SIGTERM)
+            self.process.send_signal(signal.SIGCONT)
 
     def force_kill(self) -> None:
-        """SIGKILL the worker unless it has been reaped already (its pid could be reused then)."""
+        """SIGKILL the worker unless it has been retired already (its pid could be reused then)."""
         with self._retire_lock:
             if not self._retired:
                 self._kill()
 
     def _kill(self) -> None:
         """SIGKILL the worker's process group (a search child dies with it via PDEATHSIG)."""
-        pid = self.pid
-        if pid is None:
+        if self.process.poll() is not None:
             return
         with contextlib.suppress(ProcessLookupError, PermissionError):
-            if os.getpgid(pid) == pid:
-                os.killpg(pid, signal.SIGKILL)
-        with contextlib.suppress(OSError, ValueError, AttributeError):
+            os.killpg(self.pid, signal.SIGKILL)  # its own group: started with start_new_session
+        with contextlib.suppress(OSError):
             self.process.kill()
 
+    def _alive_after(self, timeout_s: float) -> bool:
+        try:
+            self.process.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            return True
+        return False
+
     def retire(self, *, graceful: bool) -> None:
-        """Stop the process, reap it and remove its directory; idempotent."""
+        """Stop the process, reap it and remove its directory; idempotent.
+
+        Closing the request pipe is the polite stop: the worker sees end of file, removes
+        its directory and exits. Signals follow for a worker that does not react.
+        """
         with self._retire_lock:
             if self._retired:
                 return
             self._retired = True
-            if graceful and self.ready:
-                with contextlib.suppress(OSError, ValueError):
-                    self.conn.send(None)
-                self.process.join(1.0)
-            if self.process.is_alive():
-                self.signal_stop()
-                self.process.join(0.5)
-            if self.process.is_alive():  # stuck where Python cannot run its SIGTERM handler
-                self._kill()
-                self.process.join(5.0)
             with contextlib.suppress(OSError):
-                self.conn.close()
-            if not self.process.is_alive():
-                with contextlib.suppress(ValueError):
-                    self.process.close()
+                os.close(self._to_worker)
+            self._to_worker = -1
+            alive = self._alive_after(1.0 if graceful and self.ready else 0.0)
+            if alive:
+                self.signal_stop()
+                alive = self._alive_after(0.5)
+            if alive:  # stuck where Python cannot run its SIGTERM handler
+                self._kill()
+                self._alive_after(5.0)
+            # Under the start-up lock: a `wait_until_ready` in another thread may still be
+            # reading (it sees end of file now that the process is gone), and closing the fd
+            # under it could let it read from an unrelated file that reuses the number.
+            with self._ready_lock:
+                self._close_pipes()
+            if self._log is not None:
+                self._log.close()
             shutil.rmtree(self.dir, ignore_errors=True)
+
+    def _close_pipes(self) -> None:
+        for fd in (self._to_worker, self._from_worker):
+            if fd >= 0:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self._to_worker = self._from_worker = -1
+
+    def abandon(self) -> None:
+        """In a forked child of the parent: drop this copy of the worker without stopping it.
+
+        The worker belongs to the parent; the child only closes its copies of the pipes so
+        that the worker still sees end of file when the parent goes. Lock-free, since a
+        lock may have been held by a thread that does not exist in the child.
+        """
+        self._retired = True
+        self._close_pipes()
 
 
 _EMPTY_SLOT = "empty"
@@ -591,6 +437,22 @@ def _close_live_solvers() -> None:
         solver.close()
 
 
+def _abandon_after_fork() -> None:
+    """In a forked child: the workers belong to the parent, so let go of them untouched.
+
+    Without this, the child's copies of the pipes would keep a worker from seeing end of
+    file when the parent exits, and the child's atexit or `__del__` would stop the
+    parent's workers and remove their directories.
+    """
+    for solver in list(_LIVE_SOLVERS):
+        solver._abandon()
+    _LIVE_SOLVERS.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_abandon_after_fork)
+
+
 class FastDownwardSolver:
     """Fast Downward with a pool of `workers` persistent worker processes.
 
@@ -604,20 +466,19 @@ class FastDownwardSolver:
     may grow its worker; 0 for no cap; `solve` can override it per call. `grace_s` is how
     much longer than its time limit a call waits for a worker before killing it.
 
-    The workers are started with multiprocessing's "spawn" method, which re-imports the
-    parent's `__main__` module in each worker: scripts must guard their entry point with
-    `if __name__ == "__main__":`.
+    The workers are `python -m planner.fd_worker` subprocesses of the current interpreter
+    with the parent's environment; they never import the caller's `__main__`, so the
+    solver works from scripts without a `__name__` guard, `python -`, `python -c`,
+    notebooks and tests alike. A solver belongs to the process that created it: in a
+    forked child it reports ERROR and leaves the parent's workers alone.
     """
 
     name = ENGINE
 
     def __init__(self, workers: int = 1, search: str | None = None, *,
-                 memory_limit_bytes: int = DEFAULT_MEMORY_LIMIT_BYTES, grace_s: float = DEFAULT_GRACE_S,
-                 start_method: str = "spawn") -> None:
+                 memory_limit_bytes: int = DEFAULT_MEMORY_LIMIT_BYTES, grace_s: float = DEFAULT_GRACE_S) -> None:
         if workers < 1:
             raise ValueError(f"workers must be at least 1, got {workers}")
-        if start_method not in ("spawn", "forkserver"):
-            raise ValueError("start_method must be 'spawn' or 'forkserver' (fork is unsafe with threads)")
         self._closed = True  # until fully constructed, so __del__ after a failed __init__ does nothing
         self.workers = workers
         self.search = search if search is not None else lama_first_search()
@@ -625,7 +486,7 @@ class FastDownwardSolver:
         self.memory_limit_bytes = memory_limit_bytes
         self.grace_s = grace_s
         self._downward = str(downward_binary())
-        self._ctx = multiprocessing.get_context(start_method)
+        self._owner_pid = os.getpid()
         self._root = tempfile.mkdtemp(prefix="tgpo-fd-")
         self._lock = threading.Lock()
         self._all_released = threading.Condition(self._lock)
@@ -648,7 +509,7 @@ class FastDownwardSolver:
     def worker_pids(self) -> list[int]:
         """Process ids of the current workers (for diagnostics and tests)."""
         with self._lock:
-            return sorted(w.pid for w in self._live if w.pid is not None)
+            return sorted(w.pid for w in self._live)
 
     def wait_until_ready(self, timeout_s: float = STARTUP_TIMEOUT_S) -> bool:
         """Block until every worker has started (imported the translator), e.g. before timing.
@@ -678,7 +539,11 @@ class FastDownwardSolver:
             return result(SolveStatus.ERROR, reason=f"bad problem or time limit: {exc}")
         if math.isnan(limit):
             return result(SolveStatus.ERROR, reason="time limit is NaN")
+        limit = max(limit, 0.0)  # also makes -inf "no time at all" rather than "no limit"
         memory = self.memory_limit_bytes if memory_limit_bytes is None else memory_limit_bytes
+        if os.getpid() != self._owner_pid:
+            return result(SolveStatus.ERROR, reason=f"solver is closed: its workers belong to process "
+                                                    f"{self._owner_pid}, of which this is a forked child")
         if self._closed:
             return result(SolveStatus.ERROR, reason="solver is closed")
         item = self._idle.get()
@@ -693,10 +558,12 @@ class FastDownwardSolver:
                 return result(SolveStatus.ERROR, reason=f"cannot start a Fast Downward worker: {exc}")
         else:
             worker = item
+        request = {"domain": domain_text, "problem": problem_text,
+                   "time_limit_s": limit if math.isfinite(limit) else None,
+                   "memory_limit_bytes": int(memory), "search": list(self._search_options)}
         healthy = False
         try:
-            status, plan, reason, healthy = self._call(
-                worker, (domain_text, problem_text, limit, memory, self._search_options), limit)
+            status, plan, reason, healthy = self._call(worker, request, limit)
         finally:
             self._release(worker, healthy)
         return result(status, plan, reason)
@@ -704,8 +571,12 @@ class FastDownwardSolver:
     def close(self) -> None:
         """Stop all workers and remove the working directories; idempotent and thread-safe.
 
-        Calls in flight in other threads return ERROR ("solver is closed").
+        Calls in flight in other threads return ERROR ("solver is closed"). In a forked
+        child this only marks the solver closed: the workers are the parent's.
         """
+        if os.getpid() != self._owner_pid:
+            self._abandon()
+            return
         with self._lock:
             if self._closed:
                 return
@@ -747,12 +618,18 @@ class FastDownwardSolver:
 
     # ------------------------------------------------------------------ internals
 
+    def _abandon(self) -> None:
+        """Forked-child side of `close` (lock-free, see `_Worker.abandon`)."""
+        self._closed = True
+        for worker in list(self._live):
+            worker.abandon()
+
     def _spawn(self) -> _Worker:
         with self._lock:
             if self._closed:
                 raise RuntimeError("solver is closed")
             self._started += 1
-            worker = _Worker(self._ctx, self._root, self._started, self._downward)
+            worker = _Worker(self._root, self._started, self._downward)
             self._live.add(worker)
             return worker
 
@@ -789,31 +666,45 @@ class FastDownwardSolver:
             self._forget(replacement)
             replacement.retire(graceful=False)
 
-    def _call(self, worker: _Worker, request: tuple[Any, ...],
+    def _call(self, worker: _Worker, request: dict[str, Any],
               time_limit_s: float) -> tuple[SolveStatus, tuple[GroundAction, ...], str, bool]:
-        """Run one request on `worker`: (status, plan, reason, worker still usable)."""
+        """Run one request on `worker`: (status, plan, reason, worker still usable).
+
+        Sending and receiving share one deadline, the time limit plus the grace period,
+        so a worker that stops reading or answering is given up on in time (watchdog).
+        """
         if not worker.ready:
             why = worker.wait_ready(STARTUP_TIMEOUT_S)
             if why:
                 reason = self._closed_or(f"Fast Downward worker failed to start: {why}")
                 return SolveStatus.ERROR, (), reason, False
+        deadline = time.monotonic() + time_limit_s + self.grace_s if math.isfinite(time_limit_s) else None
         try:
-            worker.conn.send(request)
-        except (OSError, ValueError) as exc:
-            return SolveStatus.ERROR, (), self._closed_or(f"Fast Downward worker is gone: {exc}"), False
-        wait = time_limit_s + self.grace_s if math.isfinite(time_limit_s) else None
+            worker.send(request, deadline)
+            reply = worker.receive(deadline)
+        except TimeoutError:
+            worker.signal_stop()
+            return (SolveStatus.TIMEOUT, (),
+                    f"worker did not answer within the time limit of {time_limit_s:g} s plus "
+                    f"{self.grace_s:g} s grace; killed it", False)
+        except ValueError as exc:
+            return SolveStatus.ERROR, (), self._closed_or(f"Fast Downward worker protocol error: {exc}"), False
+        except OSError as exc:  # a broken pipe: it died before reading the request
+            reply = None
+            if not isinstance(exc, BrokenPipeError):
+                return SolveStatus.ERROR, (), self._closed_or(f"Fast Downward worker is gone: {exc}"), False
+        if reply is None:
+            return (SolveStatus.ERROR, (),
+                    self._closed_or(f"Fast Downward worker died ({worker.exit_description()})"), False)
         try:
-            if not worker.conn.poll(max(wait, 0.0) if wait is not None else None):
-                worker.signal_stop()
-                return (SolveStatus.TIMEOUT, (),
-                        f"worker did not answer within the time limit of {time_limit_s:g} s plus "
-                        f"{self.grace_s:g} s grace; killed it", False)
-            reply = worker.conn.recv()
-        except (EOFError, OSError) as exc:
-            detail = str(exc) if isinstance(exc, OSError) else worker.exit_description()
-            return SolveStatus.ERROR, (), self._closed_or(f"Fast Downward worker died ({detail})"), False
-        status, plan, reason = reply
-        return SolveStatus(status), tuple(plan), reason, True
+            status = SolveStatus(reply["status"])
+            plan = tuple(GroundAction(str(name), tuple(str(a) for a in args)) for name, args in reply["plan"])
+            reason = str(reply["reason"])
+        except (KeyError, TypeError, ValueError) as exc:
+            return (SolveStatus.ERROR, (),
+                    self._closed_or(f"Fast Downward worker protocol error: bad reply {reply!r:.200} ({exc})"), False)
+        worker.trim_log()
+        return status, plan, reason, True
 
     def _closed_or(self, reason: str) -> str:
         return "solver is closed" if self._closed else reason

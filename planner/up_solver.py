@@ -8,6 +8,8 @@ which for "fast-downward" means starting FD's driver and translator interpreters
 
 from __future__ import annotations
 
+import os
+import tempfile
 import threading
 import time
 from typing import Any
@@ -62,9 +64,19 @@ class UnifiedPlanningSolver:
                 up_problem = up["PDDLReader"]().parse_problem_string(domain_text, problem.to_pddl())
             except Exception as exc:
                 return result(SolveStatus.ERROR, reason=f"unified-planning could not parse the PDDL: {exc}")
+            # Fast Downward's driver, as unified-planning runs it, writes output.sas into the
+            # current directory: two processes planning in one directory overwrite each
+            # other's file. Run each call in a directory of its own (the lock keeps this
+            # process's other solver calls out; it is the baseline path, not the fast one).
+            cwd = os.getcwd()
             try:
-                with up["OneshotPlanner"](name=self.engine) as planner:
-                    answer = planner.solve(up_problem, timeout=time_limit_s)
+                with tempfile.TemporaryDirectory(prefix="tgpo-up-") as workdir:
+                    os.chdir(workdir)
+                    try:
+                        with up["OneshotPlanner"](name=self.engine) as planner:
+                            answer = planner.solve(up_problem, timeout=time_limit_s)
+                    finally:
+                        os.chdir(cwd)
             except Exception as exc:
                 return result(SolveStatus.ERROR, reason=f"{self.engine}: {type(exc).__name__}: {exc}")
             return self._convert(answer, up["Status"], result)

@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
+import textwrap
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -17,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from planner import fast_downward
+from planner import fast_downward, fd_worker
 from planner.atoms import Atom, GroundAction, Literal
 from planner.domain import load_domain
 from planner.fast_downward import FastDownwardSolver
@@ -142,8 +145,8 @@ def _proc_info(pid: int) -> tuple[str, int, str] | None:
 
 def stray_processes(*solvers: FastDownwardSolver) -> list[str]:
     """Processes left behind: children of this process that are not workers of an open
-    solver (multiprocessing's resource tracker excepted), and live processes that mention
-    one of `solvers`' directories (the search binary gets its plan file path there).
+    solver, and other live processes that mention one of `solvers`' directories (the
+    search binary gets its plan file path there, a worker its working directory).
     """
     me = os.getpid()
     allowed = {pid for s in list(fast_downward._LIVE_SOLVERS) for pid in s.worker_pids()}
@@ -156,8 +159,9 @@ def stray_processes(*solvers: FastDownwardSolver) -> list[str]:
         if info is None:
             continue
         state, ppid, cmdline = info
-        stray_child = ppid == me and int(entry) not in allowed and "resource_tracker" not in cmdline
-        live_search = state not in "ZX" and any(root in cmdline for root in roots)
+        stray_child = ppid == me and int(entry) not in allowed
+        live_search = (int(entry) not in allowed and state not in "ZX"
+                       and any(root in cmdline for root in roots))
         if stray_child or live_search:
             found.append(f"{entry} {state} {cmdline}")
     return found
@@ -278,7 +282,7 @@ def test_memory_limit_applies_per_call(fd: FastDownwardSolver) -> None:
     (0, SolveStatus.ERROR, "no plan"),  # exit 0 without a plan file is not a solution
 ])
 def test_exit_codes_are_classified(tmp_path: Path, code: int, status: SolveStatus, words: str) -> None:
-    got, plan, reason = fast_downward._classify(code, "log line", str(tmp_path / "sas_plan"), 2**30)
+    got, plan, reason = fd_worker._classify(code, "log line", str(tmp_path / "sas_plan"), 2**30)
     assert (SolveStatus(got), plan) == (status, ())
     assert words in reason
 
@@ -287,7 +291,7 @@ def test_plan_file_comments_are_ignored(tmp_path: Path) -> None:
     plan_file = tmp_path / "sas_plan"
     plan_file.write_text("(navigate agent_0 kitchen_1 table_1)\n(open agent_0 table_1)\n"
                          "; cost = 2 (unit cost)\n")
-    got, plan, _ = fast_downward._classify(0, "", str(plan_file), 2**30)
+    got, plan, _ = fd_worker._classify(0, "", str(plan_file), 2**30)
     assert SolveStatus(got) is SolveStatus.SOLVED
     assert plan == (GroundAction("navigate", ("agent_0", "kitchen_1", "table_1")),
                     GroundAction("open", ("agent_0", "table_1")))
@@ -408,3 +412,227 @@ def test_close_stops_in_flight_calls_and_leaves_nothing() -> None:
     solver.close()  # idempotent
     after = solver.solve(DOMAIN, PROBLEMS["move_cup"][0], LIMIT_S)
     assert after.status is SolveStatus.ERROR and "closed" in after.reason
+
+
+# ---------------------------------------------------------------------------------- how the workers start
+
+# A user script without a `__name__` guard: it counts its own runs in main_runs.txt, so a
+# worker that re-imported the caller's `__main__` (multiprocessing "spawn") would show.
+USER_SCRIPT = textwrap.dedent('''
+    from pathlib import Path
+
+    from planner.atoms import Literal
+    from planner.domain import load_domain
+    from planner.fast_downward import FastDownwardSolver
+    from planner.problem import PlanningProblem
+
+    runs = Path("main_runs.txt")
+    runs.write_text(str(int(runs.read_text()) + 1 if runs.exists() else 1))
+    problem = PlanningProblem.build(
+        {"agent_0": "agent", "kitchen_1": "room", "table_1": "furniture", "table_2": "furniture",
+         "cup_1": "container"},
+        {("agent_at", "agent_0", "kitchen_1"), ("handempty", "agent_0"), ("item_on_surface", "cup_1", "table_1"),
+         ("furniture_in_room", "table_1", "kitchen_1"), ("furniture_in_room", "table_2", "kitchen_1")},
+        [Literal(("item_on_surface", "cup_1", "table_2"))])
+    solver = FastDownwardSolver(workers=2)
+    result = solver.solve(load_domain().text, problem, 20.0)
+    print("RESULT", result.status.value, " ".join(str(a) for a in result.plan), "|", result.reason)
+    print("ROOT", solver.root)
+    print("PIDS", *solver.worker_pids())
+    # No close(): the atexit hook must stop the workers and remove the directories.
+''')
+
+
+def run_user_script(tmp_path: Path, *how: str) -> dict[str, str]:
+    """Run USER_SCRIPT with this interpreter in a scratch directory; its tagged output lines.
+
+    The directory also holds a booby-trapped `fast_downward` package: a worker that
+    imported from the caller's directory would get it instead of the real translator.
+    """
+    trap = tmp_path / "fast_downward" / "translate"
+    trap.mkdir(parents=True)
+    (trap / "__init__.py").write_text("raise ImportError('imported from the caller directory')\n")
+    args = [sys.executable, *how] if how != ("-",) else [sys.executable, "-"]
+    stdin = USER_SCRIPT if how == ("-",) else None
+    proc = subprocess.run(args, input=stdin, cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    tagged = dict(line.split(" ", 1) for line in proc.stdout.splitlines() if " " in line)
+    assert (tmp_path / "main_runs.txt").read_text() == "1"
+    assert tagged["RESULT"].startswith("solved (navigate agent_0 "), tagged["RESULT"]
+    pids = [int(p) for p in tagged["PIDS"].split()]
+    assert len(pids) == 2
+    assert wait_until(lambda: all(_proc_info(p) is None or _proc_info(p)[0] in "ZX" for p in pids)), pids
+    assert not Path(tagged["ROOT"]).exists()
+    return tagged
+
+
+def test_solver_works_from_a_script_on_stdin(tmp_path: Path) -> None:
+    """`python - <<EOF`: spawn used to fail here (the workers looked for a file named <stdin>)."""
+    run_user_script(tmp_path, "-")
+
+
+def test_solver_works_from_python_c(tmp_path: Path) -> None:
+    run_user_script(tmp_path, "-c", USER_SCRIPT)
+
+
+def test_workers_exit_and_clean_up_when_the_parent_is_killed(tmp_path: Path) -> None:
+    """A SIGKILLed parent runs no clean-up: an idle worker sees end of file on its request
+    pipe, a busy one the pipe's hang-up while it waits for its search; both kill what they
+    run, remove their directories and exit."""
+    script = textwrap.dedent('''
+        import os, signal, threading, time
+        from pathlib import Path
+        from planner.domain import load_domain
+        from planner.fast_downward import FastDownwardSolver
+        from planner.problem import PlanningProblem
+        from planner.atoms import Literal
+
+        n = 6
+        objects = {"agent_0": "agent", "kitchen_1": "room"}
+        init = {("agent_at", "agent_0", "kitchen_1"), ("handempty", "agent_0")}
+        for i in range(n):
+            objects[f"table_{i}"], objects[f"cup_{i}"] = "furniture", "container"
+            init.add(("item_on_surface", f"cup_{i}", f"table_{i}"))
+        goal = [Literal(("item_on_surface", f"cup_{i}", f"table_{(i + 1) % n}")) for i in range(n)]
+        problem = PlanningProblem.build(objects, init, goal)
+        solver = FastDownwardSolver(workers=2, search="astar(blind())")
+        assert solver.wait_until_ready(30)
+        print(solver.root, *solver.worker_pids(), flush=True)
+        threading.Thread(target=solver.solve, args=(load_domain().text, problem, 60.0), daemon=True).start()
+
+        def search_started():
+            for pid in filter(str.isdigit, os.listdir("/proc")):
+                try:
+                    cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
+                except OSError:
+                    continue
+                if cmd.split(b"\\0")[0].endswith(b"/downward") and solver.root.encode() in cmd:
+                    return True
+            return False
+
+        deadline = time.monotonic() + 20
+        while not search_started() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        os.kill(os.getpid(), signal.SIGKILL)
+    ''')
+    proc = subprocess.run([sys.executable, "-"], input=script, cwd=tmp_path, capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    root, *pids = proc.stdout.split()
+    try:
+
+        def leftovers() -> list[str]:
+            found = []
+            for entry in filter(str.isdigit, os.listdir("/proc")):
+                info = _proc_info(int(entry))
+                if info is not None and info[0] not in "ZX" and (int(entry) in map(int, pids) or root in info[2]):
+                    found.append(f"{entry} {info[2]}")
+            return found
+
+        assert wait_until(lambda: leftovers() == [], 5.0), leftovers()
+        assert wait_until(lambda: list(Path(root).iterdir()) == [], 2.0), list(Path(root).iterdir())
+    finally:
+        import shutil
+
+        shutil.rmtree(root, ignore_errors=True)  # the dead parent's own directory
+
+
+# A worker whose translator is as noisy as can be: Python prints (captured per call), prints
+# that bypass the capture, raw writes to fds 1 and 2 (including bytes that look like protocol
+# frames); it also fails without a message or dies outright on request.
+NOISY_WORKER = textwrap.dedent('''
+    import os, sys
+    from planner import fd_worker
+
+    real_init, real_translate = fd_worker._Translator.__init__, fd_worker._Translator.translate
+
+    def noisy_init(self):
+        print("translator import chatter")
+        os.write(1, b"\\x00\\x00\\x00\\x02{}" * 100)
+        real_init(self)
+
+    def noisy_translate(self, domain_path, problem_path, sas_path):
+        for i in range(2000):
+            print("statistics line", i)
+        sys.__stdout__.write("uncaptured " * 10000 + "\\n")
+        sys.__stdout__.flush()
+        os.write(1, b"\\x00\\x00\\x00\\x05hello" * 1000)
+        os.write(2, b"stderr chatter\\n")
+        problem = open(problem_path).read()
+        if "bare_failure_1" in problem:
+            print("the last words before a bare assertion")
+            raise AssertionError
+        if "hard_crash_1" in problem:
+            os.write(2, b"fatal: the translator exploded\\n")
+            os._exit(9)
+        return real_translate(self, domain_path, problem_path, sas_path)
+
+    fd_worker._Translator.__init__ = noisy_init
+    fd_worker._Translator.translate = noisy_translate
+    sys.exit(fd_worker.main(sys.argv[1:]))
+''')
+
+
+def test_stray_output_cannot_corrupt_the_protocol_nor_hide_errors(monkeypatch: pytest.MonkeyPatch) -> None:
+    def noisy_command(work_dir: str, downward: str) -> list[str]:
+        return [sys.executable, "-c", NOISY_WORKER, "--work-dir", work_dir, "--downward", downward,
+                "--parent-pid", str(os.getpid())]
+
+    monkeypatch.setattr(fast_downward, "_worker_command", noisy_command)
+    monkeypatch.setattr(fast_downward, "_LOG_LIMIT_BYTES", 50_000)  # each call writes about 120 kB
+    with FastDownwardSolver(workers=1) as solver:
+        for name in ("move_cup", "fridge", "open_table", "one_slot_shelf"):
+            problem, expected = PROBLEMS[name]
+            result = solver.solve(DOMAIN, problem, LIMIT_S)
+            assert result.status is expected, result.reason
+            if result.solved:
+                assert validate(problem, result.plan) == [True]
+        [pid] = solver.worker_pids()
+        # The stray output went to the worker's (unlinked) log, which is kept from growing.
+        assert os.stat(f"/proc/{pid}/fd/1").st_size < 50_000
+        # The translator's error messages still reach the reason, its captured output too.
+        broken = solver.solve("(define (domain household", PROBLEMS["move_cup"][0], LIMIT_S)
+        assert broken.status is SolveStatus.ERROR and "parse" in broken.reason, broken.reason
+        bare = solver.solve(DOMAIN, kitchen({"bare_failure_1": "item"}), LIMIT_S)
+        assert bare.status is SolveStatus.ERROR, bare.reason
+        assert "AssertionError after:" in bare.reason and "the last words before a bare assertion" in bare.reason
+        assert solver.worker_pids() == [pid]
+        # A worker that dies says how, quoting its log (where stderr went).
+        crash = solver.solve(DOMAIN, kitchen({"hard_crash_1": "item"}), LIMIT_S)
+        assert crash.status is SolveStatus.ERROR and "died (exit code 9" in crash.reason, crash.reason
+        assert "fatal: the translator exploded" in crash.reason
+        assert solver.worker_pids() != [pid]
+        assert solver.solve(DOMAIN, PROBLEMS["move_cup"][0], LIMIT_S).solved
+        assert stray_processes(solver) == []
+
+
+def test_a_worker_that_cannot_start_says_why(monkeypatch: pytest.MonkeyPatch) -> None:
+    def failing_command(work_dir: str, downward: str) -> list[str]:
+        return [sys.executable, "-c", "import sys; sys.stderr.write('boom: no translator here\\n'); sys.exit(3)"]
+
+    monkeypatch.setattr(fast_downward, "_worker_command", failing_command)
+    with FastDownwardSolver(workers=1) as solver:
+        result = solver.solve(DOMAIN, PROBLEMS["move_cup"][0], LIMIT_S)
+        assert result.status is SolveStatus.ERROR and "failed to start" in result.reason, result.reason
+        assert "exit code 3" in result.reason and "boom: no translator here" in result.reason
+        root = solver.root
+    assert stray_processes(solver) == [] and not Path(root).exists()
+
+
+def test_a_forked_child_leaves_the_parents_workers_alone(fd: FastDownwardSolver) -> None:
+    """The child's atexit/close must not stop the parent's workers, nor its pipes keep them alive."""
+    pids = fd.worker_pids()
+    child = os.fork()
+    if child == 0:  # pragma: no cover - runs in the child
+        ok = False
+        try:
+            result = fd.solve(DOMAIN, PROBLEMS["move_cup"][0], LIMIT_S)
+            fd.close()
+            ok = result.status is SolveStatus.ERROR and "forked child" in result.reason
+        finally:
+            os._exit(0 if ok else 1)
+    _, status = os.waitpid(child, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
+    assert fd.worker_pids() == pids
+    assert fd.solve(DOMAIN, PROBLEMS["move_cup"][0], LIMIT_S).solved
+    assert call_dirs(fd) == []
