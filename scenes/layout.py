@@ -1,0 +1,640 @@
+"""The layout step: a scene graph in, a `HouseLayout` (pure geometry, no physics) out.
+
+How the house is laid out, and why:
+
+* **Rooms** are rectangles in rows. Every room keeps a *door column* (the first
+  `DOOR_COLUMN` metres at its west end) free over its full depth, and a *first aisle*
+  (`AISLE` deep) just north of its south band of furniture, at the same height for every
+  room of a row. Neighbours in a row share a doorway in the first aisle; the first rooms
+  of consecutive rows (all at x = 0) share a doorway in their door columns. So the
+  house is connected by construction, and a doorway never meets furniture. Hub rooms
+  (corridors, hallways, entryways, stairs) start the rows, so they link the rows.
+* **Furniture** stands in bands: wall types along the south and north walls (their backs
+  to the wall, fronts to an aisle), free types in rows in between, every row and band
+  separated by an aisle at least `AISLE` wide, so a 0.6 m robot base reaches every piece
+  from its front. Yaw is always 0: `w` runs along x, `d` along y.
+* **Objects** are packed on their support's top (shelf packing with `GAP` between
+  things) or on their container's cavity floor. A support too small for what it must hold
+  is enlarged (furniture and objects alike) and the report says so; a single object on a
+  smaller object (a plant on a vase) just rests centred on it, and a child more than
+  twice its object support's size is shrunk (reported). Anything that carries children
+  is a box (a packing on a round top would overhang the rim).
+* **Cavities.** A piece with an interior (catalog `interior`, or `in` children) is a
+  hollow carcass: `body` is its envelope, `cavity` the inside, open at the front (south
+  band and free rows face +y, the north band faces -y). A piece gets a revolute door on
+  that front when its type has one or when it `can_be_opened` and has a cavity; the door
+  panel lies just outside the front face. An object with `in` children is an open-topped
+  container (`ObjectPlan.cavity`). `body_parts` gives the solid panels of a hollow body.
+* **Unassigned furniture** (no room in the graph) goes into an extra room
+  `UNASSIGNED_ROOM` that is not in the graph; the extractor must give such furniture no
+  room link. Held objects are not placed (the robot model holds them).
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import re
+from dataclasses import dataclass, field
+
+from scenes.catalog import TypeSpec, lookup
+from scenes.geometry import Box, DoorPlan, Doorway, FurniturePlan, HouseLayout, ObjectPlan, RoomPlan
+from scenes.graph import SceneGraph
+
+#: Name of the extra room that holds furniture the graph puts in no room.
+UNASSIGNED_ROOM = "__unassigned__"
+
+WALL_T = 0.1            # wall thickness (centred on the room edge)
+WALL_H = 2.6
+EDGE = WALL_T / 2 + 0.05  # furniture keeps this far from a room edge: half a wall plus a margin
+FURN_GAP = 0.1          # between neighbouring furniture pieces (the spec asks for >= 0.05)
+GAP = 0.02              # between objects on a surface, and to its edges
+AISLE = 1.2             # minimum free aisle in front of furniture (robot base 0.6 m + margin)
+DOOR_COLUMN = 1.4       # free strip at each room's west end, for doorways and passage
+DOORWAY_W = 1.0
+MIN_ROOM = 3.0
+CARCASS_T = 0.03        # wall thickness of hollow furniture
+CONTAINER_T = 0.01      # wall thickness of an object container
+DOOR_T = 0.02           # door panel thickness
+MAX_FURN_W = 4.0        # furniture grows along x up to this before it grows in depth
+MAX_OBJ_W = 1.0
+MAX_CAVITY_W = 2.0      # a cavity grows wider up to this, then deeper (its door spans the front)
+SHRINK_RATIO = 2.0      # a child may be this many times its object support's size before it is shrunk
+MIN_SHRINK = 0.25
+STEP = 0.05
+ROBOT_RADIUS = 0.35     # clearance radius used for spawn points
+
+HUB_WORDS = frozenset({"corridor", "hallway", "hall", "entryway", "entrance", "foyer", "staircase",
+                       "stairs", "stairway", "landing", "lobby", "passage"})
+
+
+# ---------------------------------------------------------------------- sizing
+@dataclass
+class _Node:
+    """A furniture piece or object while it is being sized (mutable working state)."""
+
+    name: str
+    type: str
+    kind: str                      # "furniture" or "object"
+    spec: TypeSpec
+    w: float
+    d: float
+    h: float
+    shape: str
+    on: list[str] = field(default_factory=list)
+    inn: list[str] = field(default_factory=list)
+    hollow: bool = False
+    door: bool = False
+    env_w: float = 0.0             # footprint of the node with whatever overhangs it
+    env_d: float = 0.0
+    env_h: float = 0.0             # height of the node with its on-stack
+    on_pack: list[tuple[str, float, float]] = field(default_factory=list)   # name, centre offset x, y
+    in_pack: list[tuple[str, float, float]] = field(default_factory=list)
+
+    def cavity_dims(self) -> tuple[float, float, float]:
+        if self.kind == "furniture":
+            return self.w - 2 * CARCASS_T, self.d - CARCASS_T, self.h - 2 * CARCASS_T
+        return self.w - 2 * CONTAINER_T, self.d - 2 * CONTAINER_T, self.h - CONTAINER_T
+
+
+def _shelf(items: list[tuple[str, float, float]], width: float) -> tuple[list[tuple[str, float, float]], float, float]:
+    """Next-fit shelf packing of (name, w, d) items into a strip `width` wide.
+
+    Returns centre positions relative to the strip's min corner, the depth used and the
+    width used (both including the edge gaps). Items must be sorted by the caller.
+    """
+    out: list[tuple[str, float, float]] = []
+    x, y, row_d, used_w = GAP, GAP, 0.0, GAP
+    for name, w, d in items:
+        if x > GAP and x + w + GAP > width + 1e-9:
+            y += row_d + GAP
+            x, row_d = GAP, 0.0
+        out.append((name, x + w / 2, y + d / 2))
+        x += w + GAP
+        used_w = max(used_w, x)
+        row_d = max(row_d, d)
+    return out, y + row_d + GAP, used_w
+
+
+def _fit(items: list[tuple[str, float, float]], width: float, depth: float,
+         cap: float) -> tuple[float, float, list[tuple[str, float, float]]]:
+    """The smallest (width, depth), grown from the given one, whose shelf packing holds `items`.
+
+    Width grows first (in STEP up to `cap`), then depth; the packing comes back centred
+    on the area (offsets from its centre).
+    """
+    items = sorted(items, key=lambda it: (-it[2], -it[1], it[0]))
+    width = max(width, max(w for _, w, _ in items) + 2 * GAP)
+    w = width
+    while True:
+        packed, need_d, used_w = _shelf(items, w)
+        if need_d <= depth + 1e-9 or w >= max(cap, width) - 1e-9:
+            break
+        w = min(w + STEP, max(cap, width))
+    depth = max(depth, need_d)
+    dx, dy = (w - used_w) / 2 - w / 2, (depth - need_d) / 2 - depth / 2
+    return w, depth, [(n, cx + dx, cy + dy) for n, cx, cy in packed]
+
+
+def _fmt(w: float, d: float, h: float) -> str:
+    return f"{w:.2f}x{d:.2f}x{h:.2f} m"
+
+
+class _Sizer:
+    """Sizes every furniture piece and object of a graph: catalog, shrink, stretch, packing."""
+
+    def __init__(self, graph: SceneGraph, report: list[str]):
+        self.graph = graph
+        self.report = report
+        self.nodes: dict[str, _Node] = {}
+        held = {a.holding for a in (*graph.agents, *graph.persons) if a.holding}
+        frontier = list(held)
+        while frontier:   # whatever sits on or in a held thing travels with it
+            for link in graph.children(frontier.pop()):
+                if link.child not in held:
+                    held.add(link.child)
+                    frontier.append(link.child)
+        for kind, entities in (("furniture", graph.furnitures), ("object", graph.objects)):
+            for ent in entities:
+                if ent.name in held:
+                    continue
+                found = lookup(ent.type, kind)  # type: ignore[arg-type]
+                if found.default:
+                    shape = "box" if kind == "furniture" else "object box"
+                    report.append(f"type {ent.type!r} not in catalog: default {kind} {shape.split()[-1]} "
+                                  f"{_fmt(*found.spec.size)} for {ent.name}")
+                w, d, h = found.spec.size
+                self.nodes[ent.name] = _Node(ent.name, ent.type or "", kind, found.spec, w, d, h, found.spec.shape)
+        for link in graph.links:
+            if link.parent in self.nodes and link.child in self.nodes:
+                (self.nodes[link.parent].on if link.kind == "on" else self.nodes[link.parent].inn).append(link.child)
+        for name in sorted(held):
+            report.append(f"{name} is held (or carried by something held): not placed")
+
+    def run(self, roots: list[str]) -> None:
+        for root in roots:
+            self._shrink(root)
+        for root in roots:
+            self._size(root)
+
+    def _shrink(self, name: str) -> None:
+        """Top-down: children of objects that dwarf their support are scaled down (reported)."""
+        node = self.nodes[name]
+        for child_name in node.on + node.inn:
+            child = self.nodes[child_name]
+            if node.kind == "object":
+                ratio = max(child.w / (SHRINK_RATIO * node.w), child.d / (SHRINK_RATIO * node.d))
+                if ratio > 1.0:
+                    s = max(1.0 / ratio, MIN_SHRINK)
+                    self.report.append(f"shrunk {child.name} ({child.type}) by {s:.2f} to fit on {node.name} "
+                                       f"({node.type}): {_fmt(child.w, child.d, child.h)} -> "
+                                       f"{_fmt(child.w * s, child.d * s, child.h * s)}")
+                    child.w, child.d, child.h = child.w * s, child.d * s, child.h * s
+            self._shrink(child_name)
+
+    def _size(self, name: str) -> None:
+        """Bottom-up: size children first, then stretch this node until they all fit."""
+        node = self.nodes[name]
+        for child in node.on + node.inn:
+            self._size(child)
+        w0, d0, h0 = node.w, node.d, node.h
+        if node.on or node.inn:
+            node.shape = "box"   # a packing needs a flat rectangular top / floor
+        node.hollow = bool(node.inn) or (node.kind == "furniture" and node.spec.interior)
+        if node.hollow and node.kind == "furniture" and not node.spec.interior:
+            self.report.append(f"{node.name} ({node.type}) has no interior in the catalog: "
+                               f"made hollow to hold {len(node.inn)} thing(s) in it")
+        if node.kind == "furniture":
+            can_open = bool(getattr(self.graph.entity(name), "states", {}).get("can_be_opened", False))
+            node.door = node.spec.has_door or (node.hollow and can_open)
+        cap = MAX_FURN_W if node.kind == "furniture" else MAX_OBJ_W
+        env_w, env_d = node.w, node.d
+        on_items = [(c, self.nodes[c].env_w, self.nodes[c].env_d) for c in node.on]
+        in_items = [(c, self.nodes[c].env_w, self.nodes[c].env_d) for c in node.inn]
+        for _ in range(6):
+            changed = False
+            if on_items:
+                if node.kind == "object" and len(on_items) == 1:
+                    _, cw, cd = on_items[0]
+                    node.on_pack = [(on_items[0][0], 0.0, 0.0)]
+                    env_w, env_d = max(node.w, cw), max(node.d, cd)
+                else:
+                    w, d, packed = _fit(on_items, node.w, node.d, cap)
+                    changed |= w > node.w + 1e-9 or d > node.d + 1e-9
+                    node.w, node.d, node.on_pack = max(node.w, w), max(node.d, d), packed
+            if in_items:
+                cw, cd, ch = node.cavity_dims()
+                w, d, packed = _fit(in_items, cw, cd, min(cap, MAX_CAVITY_W))
+                need_h = max(self.nodes[c].env_h for c, _, _ in in_items) + GAP
+                dw, dd, dh = max(0.0, w - cw), max(0.0, d - cd), max(0.0, need_h - ch)
+                changed |= dw > 1e-9 or dd > 1e-9 or dh > 1e-9
+                node.w, node.d, node.h = node.w + dw, node.d + dd, node.h + dh
+                node.in_pack = packed
+            if not changed:
+                break
+        if node.kind == "object" and len(node.on) == 1:
+            env_w, env_d = max(node.w, env_w), max(node.d, env_d)
+        else:
+            env_w, env_d = node.w, node.d
+        if node.shape == "cylinder":
+            node.w = node.d = max(node.w, node.d)
+            env_w, env_d = max(env_w, node.w), max(env_d, node.d)
+        node.env_w, node.env_d = env_w, env_d
+        node.env_h = node.h + max((self.nodes[c].env_h for c in node.on), default=0.0)
+        if (node.w, node.d, node.h) != (w0, d0, h0):
+            what = []
+            if node.on:
+                what.append(f"{len(node.on)} on it")
+            if node.inn:
+                what.append(f"{len(node.inn)} in it")
+            self.report.append(f"stretched {node.name} ({node.type}) from {_fmt(w0, d0, h0)} to "
+                               f"{_fmt(node.w, node.d, node.h)} to hold {' and '.join(what)}")
+
+
+# ---------------------------------------------------------------------- rooms
+@dataclass
+class _Room:
+    """A room being laid out: its bands of furniture and, once placed, its rectangle."""
+
+    name: str
+    south: list[str] = field(default_factory=list)
+    north: list[str] = field(default_factory=list)
+    rows: list[list[str]] = field(default_factory=list)
+    width: float = MIN_ROOM
+    aisle: float = AISLE
+    x0: float = 0.0
+    y0: float = 0.0
+    depth: float = MIN_ROOM
+
+
+def _stem(room_name: str) -> str:
+    return re.sub(r"_?\d+$", "", room_name.lower())
+
+
+def _is_hub(room_name: str) -> bool:
+    return any(word in HUB_WORDS for word in re.split(r"[^a-z]+", _stem(room_name)))
+
+
+def _band_len(names: list[str], nodes: dict[str, _Node]) -> float:
+    return sum(nodes[n].w for n in names) + FURN_GAP * max(0, len(names) - 1)
+
+
+def _band_depth(names: list[str], nodes: dict[str, _Node]) -> float:
+    return max((nodes[n].d + (DOOR_T if nodes[n].door else 0.0) for n in names), default=0.0)
+
+
+def _plan_room(name: str, furniture: list[str], nodes: dict[str, _Node], rng: random.Random) -> _Room:
+    """Split a room's furniture into south/north wall bands and free rows; size its width."""
+    room = _Room(name)
+    furniture = list(furniture)
+    rng.shuffle(furniture)
+    wall = [n for n in furniture if nodes[n].spec.placement == "wall"]
+    free = [n for n in furniture if nodes[n].spec.placement != "wall"]
+    for n in sorted(wall, key=lambda n: -nodes[n].w):
+        band = room.south if _band_len(room.south, nodes) <= _band_len(room.north, nodes) else room.north
+        band.append(n)
+    if free:
+        target = max(_band_len(room.south, nodes), _band_len(room.north, nodes), 2.5)
+        total = _band_len(free, nodes)
+        k = max(1, math.ceil(total / target - 1e-9))
+        room.rows = [[] for _ in range(k)]
+        for n in sorted(free, key=lambda n: -nodes[n].w):
+            min(room.rows, key=lambda r: _band_len(r, nodes)).append(n)
+        room.rows = [r for r in room.rows if r]
+    longest = max([_band_len(b, nodes) for b in (room.south, room.north, *room.rows)], default=0.0)
+    room.width = max(MIN_ROOM, DOOR_COLUMN + longest + EDGE)
+    door_w = max((nodes[n].w for n in furniture if nodes[n].door), default=0.0)
+    room.aisle = max(AISLE, door_w + 0.25)
+    return room
+
+
+def _room_depth(room: _Room, south_depth: float, nodes: dict[str, _Node]) -> float:
+    rows = sum(_band_depth(r, nodes) + room.aisle for r in room.rows)
+    north = _band_depth(room.north, nodes)
+    return max(MIN_ROOM, EDGE + south_depth + room.aisle + rows + north + EDGE)
+
+
+# ---------------------------------------------------------------------- walls
+def _union(intervals: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    out: list[tuple[float, float]] = []
+    for a, b in sorted(intervals):
+        if out and a <= out[-1][1] + 1e-9:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
+    return out
+
+
+def _subtract(intervals: list[tuple[float, float]], cuts: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    for c0, c1 in cuts:
+        nxt: list[tuple[float, float]] = []
+        for a, b in intervals:
+            if c1 <= a or c0 >= b:
+                nxt.append((a, b))
+                continue
+            if c0 > a:
+                nxt.append((a, c0))
+            if c1 < b:
+                nxt.append((c1, b))
+        intervals = nxt
+    return [(a, b) for a, b in intervals if b - a > 1e-6]
+
+
+def _walls(rooms: list[RoomPlan], doorways: list[Doorway]) -> list[Box]:
+    """Thin wall boxes on every room edge, merged where rooms share an edge, gapped at doorways.
+
+    Horizontal walls run through the corners; vertical walls stop at them, so no two
+    wall boxes overlap.
+    """
+    t, hz = WALL_T / 2, WALL_H / 2
+    hlines: dict[float, list[tuple[float, float]]] = {}
+    vlines: dict[float, list[tuple[float, float]]] = {}
+    for r in rooms:
+        for y in (r.y0, r.y1):
+            hlines.setdefault(round(y, 9), []).append((r.x0, r.x1))
+        for x in (r.x0, r.x1):
+            vlines.setdefault(round(x, 9), []).append((r.y0, r.y1))
+    walls: list[Box] = []
+    hboxes: list[tuple[float, float, float]] = []
+    for y, ivs in sorted(hlines.items()):
+        cuts = [(d.x - d.width / 2, d.x + d.width / 2) for d in doorways if d.axis == "x" and abs(d.y - y) < 1e-6]
+        for a, b in _subtract([(a - t, b + t) for a, b in _union(ivs)], cuts):
+            hboxes.append((y, a, b))
+            walls.append(Box((a + b) / 2, y, hz, (b - a) / 2, t, hz))
+    for x, ivs in sorted(vlines.items()):
+        cuts = [(d.y - d.width / 2, d.y + d.width / 2) for d in doorways if d.axis == "y" and abs(d.x - x) < 1e-6]
+        cuts += [(y - t, y + t) for y, a, b in hboxes if a < x + t - 1e-9 and b > x - t + 1e-9]
+        for a, b in _subtract(_union(ivs), cuts):
+            walls.append(Box(x, (a + b) / 2, hz, t, (b - a) / 2, hz))
+    return walls
+
+
+# ---------------------------------------------------------------------- geometry helpers
+def door_box(door: DoorPlan, bottom: float = 0.0) -> Box:
+    """The closed door panel as an axis-aligned box (doors are at yaw 0 or pi here)."""
+    cx = door.hinge_x + math.cos(door.closed_yaw) * door.width / 2
+    cy = door.hinge_y + math.sin(door.closed_yaw) * door.width / 2
+    along_x = abs(math.cos(door.closed_yaw)) > 0.5
+    hx, hy = (door.width / 2, door.thickness / 2) if along_x else (door.thickness / 2, door.width / 2)
+    return Box(cx, cy, bottom + door.height / 2, hx, hy, door.height / 2)
+
+
+def body_parts(body: Box, cavity: Box | None) -> list[Box]:
+    """The solid panels of a body: the body itself, or a hollow carcass around `cavity`.
+
+    A face where the cavity reaches the body's boundary is open (the front of a shelf, the
+    top of a basket). Panels do not overlap each other; yaw must be 0.
+    """
+    if cavity is None:
+        return [body]
+    bx0, bx1, by0, by1, bz0, bz1 = body.x - body.hx, body.x + body.hx, body.y - body.hy, body.y + body.hy, \
+        body.bottom, body.top
+    cx0, cx1, cy0, cy1, cz0, cz1 = cavity.x - cavity.hx, cavity.x + cavity.hx, cavity.y - cavity.hy, \
+        cavity.y + cavity.hy, cavity.bottom, cavity.top
+    parts: list[tuple[float, float, float, float, float, float]] = [
+        (bx0, bx1, by0, by1, bz0, cz0), (bx0, bx1, by0, by1, cz1, bz1),      # bottom, top
+        (bx0, cx0, by0, by1, cz0, cz1), (cx1, bx1, by0, by1, cz0, cz1),      # sides (-x, +x)
+        (cx0, cx1, by0, cy0, cz0, cz1), (cx0, cx1, cy1, by1, cz0, cz1),      # back/front (-y, +y)
+    ]
+    return [Box((a + b) / 2, (c + d) / 2, (e + f) / 2, (b - a) / 2, (d - c) / 2, (f - e) / 2)
+            for a, b, c, d, e, f in parts if b - a > 1e-9 and d - c > 1e-9 and f - e > 1e-9]
+
+
+def solid_boxes(layout: HouseLayout) -> list[tuple[str, Box]]:
+    """Every solid box of the layout, named by its owner: walls, carcass panels, doors, objects."""
+    out: list[tuple[str, Box]] = [(f"wall[{i}]", w) for i, w in enumerate(layout.walls)]
+    for f in layout.furniture.values():
+        out += [(f.name, b) for b in body_parts(f.body, f.cavity)]
+        if f.door is not None:
+            out.append((f.name, door_box(f.door, f.body.bottom)))
+    for o in layout.objects.values():
+        out += [(o.name, b) for b in body_parts(o.body, o.cavity)]
+    return out
+
+
+# ---------------------------------------------------------------------- the layout
+def _place_children(node: _Node, body: Box, nodes: dict[str, _Node], objects: dict[str, ObjectPlan],
+                    cavity: Box | None) -> None:
+    """Put `node`'s on-children on its top and in-children on its cavity floor, recursively."""
+    for rel, pack, base in (("on", node.on_pack, None), ("in", node.in_pack, cavity)):
+        for child_name, ox, oy in pack:
+            child = nodes[child_name]
+            ref = body if base is None else base
+            z0 = body.top if base is None else base.bottom
+            cbody = Box(ref.x + ox, ref.y + oy, z0 + child.h / 2, child.w / 2, child.d / 2, child.h / 2)
+            ccav = _object_cavity(child, cbody) if child.hollow else None
+            shape = "cylinder" if child.shape == "cylinder" else "box"
+            objects[child.name] = ObjectPlan(child.name, child.type, node.name, rel, shape, cbody, ccav)
+            _place_children(child, cbody, nodes, objects, ccav)
+
+
+def _object_cavity(node: _Node, body: Box) -> Box:
+    cw, cd, ch = node.cavity_dims()
+    return Box(body.x, body.y, body.bottom + CONTAINER_T + ch / 2, cw / 2, cd / 2, ch / 2)
+
+
+def _furniture_plan(node: _Node, room: str, x0: float, y_back: float, facing: int,
+                    against_wall: bool) -> FurniturePlan:
+    """The plan of a piece whose west edge is at x0 and whose back is at y_back, front towards `facing` (+1/-1)."""
+    cx = x0 + node.w / 2
+    cy = y_back + facing * node.d / 2
+    body = Box(cx, cy, node.h / 2, node.w / 2, node.d / 2, node.h / 2)
+    cavity = door = None
+    if node.hollow:
+        cw, cd, ch = node.cavity_dims()
+        cavity = Box(cx, cy + facing * CARCASS_T / 2, CARCASS_T + ch / 2, cw / 2, cd / 2, ch / 2)
+    if node.door:
+        front = cy + facing * node.d / 2
+        if facing > 0:
+            door = DoorPlan(x0, front + DOOR_T / 2, node.w, node.h, DOOR_T, 0.0, math.pi / 2)
+        else:
+            door = DoorPlan(x0 + node.w, front - DOOR_T / 2, node.w, node.h, DOOR_T, math.pi, math.pi / 2)
+    shape = "articulated" if door is not None else ("cylinder" if node.shape == "cylinder" else "box")
+    return FurniturePlan(node.name, node.type, room, shape, body, body.top, cavity, door,  # type: ignore[arg-type]
+                         against_wall)
+
+
+def plan_layout(graph: SceneGraph, *, seed: int = 0) -> HouseLayout:
+    """Turn a (valid) scene graph into house geometry; the same graph and seed give the same layout."""
+    rng = random.Random(seed)
+    report: list[str] = []
+    sizer = _Sizer(graph, report)
+    nodes = sizer.nodes
+    furniture_names = [f.name for f in graph.furnitures if f.name in nodes]
+    sizer.run(furniture_names)
+
+    # which room each piece stands in
+    room_names = [r.name for r in graph.rooms]
+    by_room: dict[str, list[str]] = {r: [] for r in room_names}
+    unassigned: list[str] = []
+    for name in furniture_names:
+        link = graph.parent(name)
+        if link is not None and link.parent in by_room:
+            by_room[link.parent].append(name)
+        else:
+            unassigned.append(name)
+            report.append(f"furniture {name} ({nodes[name].type}) is in no room: placed in {UNASSIGNED_ROOM} "
+                          "(no room link when extracted)")
+    if unassigned:
+        room_names.append(UNASSIGNED_ROOM)
+        by_room[UNASSIGNED_ROOM] = unassigned
+    if not room_names:
+        return HouseLayout([], [], [], {}, {}, report, WALL_H, WALL_T)
+
+    rooms = {name: _plan_room(name, by_room[name], nodes, rng) for name in room_names}
+
+    # the row count that gives the most compact (squarest) house
+    best = min(range(1, len(room_names) + 1),
+               key=lambda k: (_extent(_rows(room_names, rooms, k), rooms, nodes), k))
+    rows = _rows(room_names, rooms, best)
+    for row in rows:
+        tail = row[1:]
+        rng.shuffle(tail)
+        row[1:] = tail
+
+    furniture: dict[str, FurniturePlan] = {}
+    doorways: list[Doorway] = []
+    plans: dict[str, RoomPlan] = {}
+    y = 0.0
+    prev_first: RoomPlan | None = None
+    for row in rows:
+        south_depth = max(_band_depth(rooms[n].south, nodes) for n in row)
+        depth = max(_room_depth(rooms[n], south_depth, nodes) for n in row)
+        x = 0.0
+        prev: RoomPlan | None = None
+        for name in row:
+            room = rooms[name]
+            plan = RoomPlan(name, x, y, x + room.width, y + depth)
+            plans[name] = plan
+            _place_room(room, plan, south_depth, nodes, furniture)
+            if prev is not None:
+                doorways.append(Doorway(prev.name, name, x, y + EDGE + south_depth + AISLE / 2, DOORWAY_W, "y"))
+            prev = plan
+            x += room.width
+        first = plans[row[0]]
+        if prev_first is not None:
+            doorways.append(Doorway(prev_first.name, first.name, DOOR_COLUMN / 2, y, DOORWAY_W, "x"))
+        prev_first = first
+        y += depth
+
+    room_list = [plans[n] for n in room_names]
+    objects: dict[str, ObjectPlan] = {}
+    for name in furniture_names:
+        fp = furniture[name]
+        _place_children(nodes[name], fp.body, nodes, objects, fp.cavity)
+    ordered_objects = {o.name: objects[o.name] for o in graph.objects if o.name in objects}
+    ordered_furniture = {n: furniture[n] for n in furniture_names}
+    return HouseLayout(room_list, doorways, _walls(room_list, doorways), ordered_furniture, ordered_objects,
+                       report, WALL_H, WALL_T)
+
+
+def _rows(room_names: list[str], rooms: dict[str, _Room], n_rows: int) -> list[list[str]]:
+    """Rooms in `n_rows` rows: hubs start the rows, the rest go to the narrowest row, widest first."""
+    hubs = [n for n in room_names if _is_hub(n)][:n_rows]
+    rows: list[list[str]] = [[h] for h in hubs] + [[] for _ in range(n_rows - len(hubs))]
+    rest = sorted((n for n in room_names if n not in hubs), key=lambda n: (-rooms[n].width, room_names.index(n)))
+    for name in rest:
+        min(rows, key=lambda r: (bool(r), sum(rooms[n].width for n in r))).append(name)
+    return [r for r in rows if r]
+
+
+def _extent(rows: list[list[str]], rooms: dict[str, _Room], nodes: dict[str, _Node]) -> float:
+    """The longer side of the house these rows make."""
+    width = max(sum(rooms[n].width for n in row) for row in rows)
+    depth = 0.0
+    for row in rows:
+        south = max(_band_depth(rooms[n].south, nodes) for n in row)
+        depth += max(_room_depth(rooms[n], south, nodes) for n in row)
+    return max(width, depth)
+
+
+def _place_room(room: _Room, plan: RoomPlan, south_depth: float, nodes: dict[str, _Node],
+                out: dict[str, FurniturePlan]) -> None:
+    """Place a room's bands: south wall (front +y), free rows (front +y), north wall (front -y)."""
+    def run(names: list[str], y_back: float, facing: int, against: bool) -> None:
+        x = plan.x0 + DOOR_COLUMN
+        for n in names:
+            out[n] = _furniture_plan(nodes[n], plan.name, x, y_back, facing, against)
+            x += nodes[n].w + FURN_GAP
+
+    run(room.south, plan.y0 + EDGE, +1, True)
+    y = plan.y0 + EDGE + south_depth + room.aisle
+    for row in room.rows:
+        run(row, y, +1, False)
+        y += _band_depth(row, nodes) + room.aisle
+    run(room.north, plan.y1 - EDGE, -1, True)
+
+
+# ---------------------------------------------------------------------- spawn points
+def _clear(layout: HouseLayout, x: float, y: float, radius: float) -> bool:
+    """True when a disc of `radius` at (x, y) touches no wall, furniture body or closed door."""
+    boxes = list(layout.walls)
+    for f in layout.furniture.values():
+        boxes += [f.body] + ([door_box(f.door)] if f.door else [])
+    return all(abs(x - b.x) >= b.hx + radius or abs(y - b.y) >= b.hy + radius for b in boxes)
+
+
+def _target_furniture(graph: SceneGraph, layout: HouseLayout, name: str) -> str | None:
+    """The furniture that (transitively) carries `name`, or `name` itself if it is furniture."""
+    seen = set()
+    while name not in layout.furniture:
+        if name in seen or name in {r.name for r in layout.rooms}:
+            return None
+        seen.add(name)
+        link = graph.parent(name)
+        if link is None:
+            return None
+        name = link.parent
+    return name
+
+
+def _candidates(layout: HouseLayout, graph: SceneGraph, target: str) -> tuple[RoomPlan, list[tuple[float, float]]]:
+    rooms = {r.name: r for r in layout.rooms}
+    if target in rooms:
+        r = rooms[target]
+        cx, cy = (r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2
+        pts = [(r.x0 + 0.25 * i, r.y0 + 0.25 * j) for i in range(1, int((r.x1 - r.x0) / 0.25))
+               for j in range(1, int((r.y1 - r.y0) / 0.25))]
+        pts.sort(key=lambda p: (abs(p[0] - cx) + abs(p[1] - cy), p))
+        return r, pts
+    furn = _target_furniture(graph, layout, target)
+    if furn is None:
+        raise KeyError(f"{target} is not placed in the layout")
+    f = layout.furniture[furn]
+    b = f.body
+    off = ROBOT_RADIUS + 0.3
+    pts = []
+    for s in (0.0, -0.5, 0.5, -1.0, 1.0):   # along the front/back first, then the sides
+        pts += [(b.x + s * b.hx, b.y + b.hy + off), (b.x + s * b.hx, b.y - b.hy - off)]
+    for s in (0.0, -0.5, 0.5):
+        pts += [(b.x + b.hx + off, b.y + s * b.hy), (b.x - b.hx - off, b.y + s * b.hy)]
+    return rooms[f.room], pts
+
+
+def spawn_points(layout: HouseLayout, graph: SceneGraph) -> dict[str, tuple[float, float]]:
+    """A collision-free floor point for every actor, near its location, actors kept 0.8 m apart."""
+    out: dict[str, tuple[float, float]] = {}
+    for actor in (*graph.agents, *graph.persons):
+        room, pts = _candidates(layout, graph, actor.location)
+        for x, y in pts:
+            inside = room.x0 + ROBOT_RADIUS <= x <= room.x1 - ROBOT_RADIUS and \
+                room.y0 + ROBOT_RADIUS <= y <= room.y1 - ROBOT_RADIUS
+            apart = all(math.hypot(x - px, y - py) >= 2 * ROBOT_RADIUS + 0.1 for px, py in out.values())
+            if inside and apart and _clear(layout, x, y, ROBOT_RADIUS):
+                out[actor.name] = (x, y)
+                break
+        else:
+            raise ValueError(f"no free spot near {actor.location} for {actor.name}")
+    return out
+
+
+def spawn_point(layout: HouseLayout, graph: SceneGraph, actor_name: str) -> tuple[float, float]:
+    """A collision-free floor point in the actor's room within 1.5 m of its location (room, furniture or object)."""
+    points = spawn_points(layout, graph)
+    if actor_name not in points:
+        raise KeyError(actor_name)
+    return points[actor_name]
+
+
+__all__ = ["UNASSIGNED_ROOM", "body_parts", "door_box", "plan_layout", "solid_boxes", "spawn_point",
+           "spawn_points"]

@@ -1,0 +1,224 @@
+"""The layout step: every entity placed, nothing overlapping, floating or outside its room, rooms connected.
+
+All checks are exact geometry on axis-aligned boxes (the layout keeps yaw at 0), with
+`TOL` for faces that touch.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenes.catalog import lookup
+from scenes.geometry import Box, HouseLayout
+from scenes.graph import Actor, Entity, Link, SceneGraph
+from scenes.layout import UNASSIGNED_ROOM, plan_layout, solid_boxes, spawn_point
+from scenes.reader import load_scene
+
+TOL = 1e-6
+REPO = Path(__file__).resolve().parents[2]
+COFFEE = REPO / "examples" / "coffee_scene.json"
+
+
+def _graphs(tgpo_demo_dir: Path) -> list[tuple[str, SceneGraph]]:
+    paths = [*sorted((tgpo_demo_dir / "scenes").glob("*.json")), COFFEE]
+    return [(p.name, load_scene(p)) for p in paths]
+
+
+@pytest.fixture(scope="module")
+def layouts(tgpo_demo_dir: Path) -> list[tuple[str, SceneGraph, HouseLayout]]:
+    return [(name, g, plan_layout(g)) for name, g in _graphs(tgpo_demo_dir)]
+
+
+def _held(graph: SceneGraph) -> set[str]:
+    held = {a.holding for a in (*graph.agents, *graph.persons) if a.holding}
+    todo = list(held)
+    while todo:
+        for link in graph.children(todo.pop()):
+            held.add(link.child)
+            todo.append(link.child)
+    return held
+
+
+def _inside(inner: Box, outer: Box) -> bool:
+    return (abs(inner.x - outer.x) + inner.hx <= outer.hx + TOL and abs(inner.y - outer.y) + inner.hy <= outer.hy + TOL
+            and inner.bottom >= outer.bottom - TOL and inner.top <= outer.top + TOL)
+
+
+def test_every_entity_has_a_plan(layouts):
+    for name, g, lay in layouts:
+        assert {r.name for r in g.rooms} <= {r.name for r in lay.rooms}, name
+        assert {f.name for f in g.furnitures} == set(lay.furniture), name
+        assert {o.name for o in g.objects} - _held(g) == set(lay.objects), name
+
+
+def test_no_two_bodies_overlap(layouts):
+    for name, _, lay in layouts:
+        parts = solid_boxes(lay)
+        owners = np.array([hash(owner) for owner, _ in parts])
+        b = np.array([[p.x, p.y, p.z, p.hx, p.hy, p.hz] for _, p in parts])
+        assert np.all(np.array([p.yaw for _, p in parts]) == 0.0)
+        lo, hi = b[:, :3] - b[:, 3:], b[:, :3] + b[:, 3:]
+        overlap = np.all((lo[:, None, :] < hi[None, :, :] - TOL) & (lo[None, :, :] < hi[:, None, :] - TOL), axis=2)
+        overlap &= owners[:, None] != owners[None, :]
+        i, j = np.nonzero(np.triu(overlap, 1))
+        bad = [(parts[a][0], parts[c][0]) for a, c in zip(i[:5], j[:5], strict=True)]
+        assert not bad, f"{name}: overlapping bodies {bad}"
+
+
+def test_objects_rest_on_or_in_their_parent(layouts):
+    for name, _, lay in layouts:
+        for o in lay.objects.values():
+            if o.parent in lay.furniture:
+                fp = lay.furniture[o.parent]
+                top, support, cavity = fp.support_z, fp.body, fp.cavity
+            else:
+                pp = lay.objects[o.parent]
+                top, support, cavity = pp.body.top, pp.body, pp.cavity
+            if o.relation == "on":
+                assert abs(o.body.bottom - top) < 1e-9, (name, o.name)
+                assert abs(o.body.x - support.x) <= support.hx + TOL, (name, o.name)
+                assert abs(o.body.y - support.y) <= support.hy + TOL, (name, o.name)
+            else:
+                assert cavity is not None, (name, o.name)
+                assert abs(o.body.bottom - cavity.bottom) < 1e-9, (name, o.name)
+                assert _inside(o.body, cavity), (name, o.name)
+
+
+def test_furniture_stands_on_the_floor_inside_its_room(layouts):
+    for name, g, lay in layouts:
+        rooms = {r.name: r for r in lay.rooms}
+        for f in lay.furniture.values():
+            r = rooms[f.room]
+            b = f.body
+            assert abs(b.bottom) < 1e-9, (name, f.name)
+            assert r.x0 + lay.wall_thickness / 2 < b.x - b.hx and b.x + b.hx < r.x1 - lay.wall_thickness / 2
+            assert r.y0 + lay.wall_thickness / 2 < b.y - b.hy and b.y + b.hy < r.y1 - lay.wall_thickness / 2
+            link = g.parent(f.name)
+            assert f.room == (link.parent if link else UNASSIGNED_ROOM), (name, f.name)
+            if f.cavity is not None:
+                assert _inside(f.cavity, f.body)
+
+
+def _shared(c: float, a: tuple[float, float], b: tuple[float, float]) -> bool:
+    """True when coordinate `c` is where interval `a` ends and `b` starts, or the other way round."""
+    return (abs(c - a[1]) < 1e-9 and abs(c - b[0]) < 1e-9) or (abs(c - a[0]) < 1e-9 and abs(c - b[1]) < 1e-9)
+
+
+def test_rooms_connected_through_doorways_on_shared_walls(layouts):
+    for name, _, lay in layouts:
+        rooms = {r.name: r for r in lay.rooms}
+        adj: dict[str, set[str]] = {n: set() for n in rooms}
+        for d in lay.doorways:
+            a, b = rooms[d.room_a], rooms[d.room_b]
+            assert d.width >= 0.9
+            if d.axis == "y":   # a wall along y at x = d.x
+                assert _shared(d.x, (a.x0, a.x1), (b.x0, b.x1)), (name, d)
+                lo, hi = max(a.y0, b.y0), min(a.y1, b.y1)
+                assert lo + lay.wall_thickness <= d.y - d.width / 2 and d.y + d.width / 2 <= hi - lay.wall_thickness
+            else:
+                assert _shared(d.y, (a.y0, a.y1), (b.y0, b.y1)), (name, d)
+                lo, hi = max(a.x0, b.x0), min(a.x1, b.x1)
+                assert lo + lay.wall_thickness <= d.x - d.width / 2 and d.x + d.width / 2 <= hi - lay.wall_thickness
+            adj[d.room_a].add(d.room_b)
+            adj[d.room_b].add(d.room_a)
+        start = next(iter(rooms))
+        seen, todo = {start}, deque([start])
+        while todo:
+            for n in adj[todo.popleft()] - seen:
+                seen.add(n)
+                todo.append(n)
+        assert seen == set(rooms), f"{name}: unreachable rooms {set(rooms) - seen}"
+
+
+def test_doorways_are_clear_and_gapped_in_walls(layouts):
+    for name, _, lay in layouts:
+        for d in lay.doorways:
+            # a 1 m deep probe through the doorway touches no wall or furniture
+            hx, hy = (d.width / 2 - TOL, 0.5) if d.axis == "x" else (0.5, d.width / 2 - TOL)
+            for owner, b in solid_boxes(lay):
+                if b.bottom > 0.1:
+                    continue
+                assert not (abs(b.x - d.x) < b.hx + hx and abs(b.y - d.y) < b.hy + hy), (name, d, owner)
+
+
+def test_rooms_do_not_overlap(layouts):
+    for name, _, lay in layouts:
+        rs = lay.rooms
+        for i, a in enumerate(rs):
+            for b in rs[i + 1:]:
+                assert a.x1 <= b.x0 + TOL or b.x1 <= a.x0 + TOL or a.y1 <= b.y0 + TOL or b.y1 <= a.y0 + TOL, name
+
+
+def test_spawn_points_free_and_near_location(layouts):
+    for name, g, lay in layouts:
+        rooms = {r.name: r for r in lay.rooms}
+        for actor in (*g.agents, *g.persons):
+            x, y = spawn_point(lay, g, actor.name)
+            target = actor.location
+            while target not in rooms and target not in lay.furniture:
+                target = g.parent(target).parent
+            room = rooms[target] if target in rooms else rooms[lay.furniture[target].room]
+            assert room.contains(x, y), (name, actor.name)
+            if target in lay.furniture:
+                b = lay.furniture[target].body
+                dx, dy = max(0.0, abs(x - b.x) - b.hx), max(0.0, abs(y - b.y) - b.hy)
+                assert (dx * dx + dy * dy) ** 0.5 <= 1.5, (name, actor.name)
+            for owner, b in solid_boxes(lay):
+                if b.bottom < 1.0:
+                    assert abs(x - b.x) >= b.hx + 0.3 or abs(y - b.y) >= b.hy + 0.3, (name, actor.name, owner)
+
+
+def test_deterministic_for_a_seed(tgpo_demo_dir: Path):
+    for _, g in _graphs(tgpo_demo_dir)[:5]:
+        assert plan_layout(g, seed=3) == plan_layout(g, seed=3)
+        assert plan_layout(g) == plan_layout(g, seed=0)
+
+
+def _toy_graph() -> SceneGraph:
+    return SceneGraph(
+        rooms=[Entity("kitchen_1"), Entity("hallway_2")],
+        furnitures=[Entity("machine_3", "flux_capacitor"), Entity("couch_4", "couch"),
+                    Entity("fridge_5", "refrigerator", {"can_be_opened": True, "is_open": False}),
+                    Entity("crate_6", "crate")],
+        objects=[Entity(f"pillow_{i}", "throw_pillow") for i in range(10, 25)]
+        + [Entity("vase_30", "vase"), Entity("plant_31", "potted_plant"), Entity("milk_32", "milk_carton"),
+           Entity("bowl_33", "bowl"), Entity("apple_34", "apple"), Entity("cup_35", "cup")],
+        agents=[Actor("agent_0", "couch_4", "cup_35")],
+        links=[Link("kitchen_1", "machine_3", "in"), Link("kitchen_1", "fridge_5", "in"),
+               Link("hallway_2", "couch_4", "in")]
+        + [Link("couch_4", f"pillow_{i}", "on") for i in range(10, 25)]
+        + [Link("machine_3", "vase_30", "on"), Link("vase_30", "plant_31", "on"), Link("fridge_5", "milk_32", "in"),
+           Link("fridge_5", "bowl_33", "in"), Link("bowl_33", "apple_34", "in"), Link("crate_6", "cup_35", "on")],
+    )
+
+
+def test_unknown_types_stretch_unassigned_and_held_are_reported():
+    g = _toy_graph()
+    lay = plan_layout(g)
+    text = "\n".join(lay.report)
+    assert "'flux_capacitor' not in catalog: default furniture box" in text
+    assert "stretched couch_4" in text
+    assert f"crate_6 (crate) is in no room: placed in {UNASSIGNED_ROOM}" in text
+    assert "cup_35 is held" in text
+    assert lay.furniture["crate_6"].room == UNASSIGNED_ROOM
+    assert lay.furniture["fridge_5"].door is not None and lay.furniture["fridge_5"].shape == "articulated"
+    assert lay.objects["plant_31"].body.bottom == pytest.approx(lay.objects["vase_30"].body.top, abs=1e-12)
+    assert lay.objects["bowl_33"].cavity is not None
+    assert lay.objects["apple_34"].body.bottom == pytest.approx(lay.objects["bowl_33"].cavity.bottom, abs=1e-12)
+    assert "cup_35" not in lay.objects
+    x, y = spawn_point(lay, g, "agent_0")
+    assert next(r for r in lay.rooms if r.name == "hallway_2").contains(x, y)
+
+
+def test_catalog_lookup_order():
+    assert lookup("coffee_table", "furniture").match == "exact"
+    found = lookup("kitchen_cabinet_set", "furniture")
+    assert found.match == "keyword" and found.spec.has_door
+    assert lookup("patio_chairs_set", "furniture").key == "chair"
+    assert lookup("round_table", "furniture").match == "head"
+    assert lookup("flux_capacitor", "furniture").default
+    assert lookup("microwave", "object").spec.shape == "box"
