@@ -125,6 +125,61 @@ def cmd_scene_check(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# ---------------------------------------------------------------------- tgpo sim check
+def cmd_sim_check(args: argparse.Namespace) -> int:
+    """Build the scene in PyBullet, settle it, read the graph back and diff it with the input.
+
+    A disagreement is a finding, not a failure to run: exit 0 whatever the differences.
+    """
+    import time
+
+    from scenes.reader import read_scene
+
+    if args.settle < 0:
+        raise UsageError(f"--settle must be >= 0, got {args.settle}")
+    try:
+        graph = read_scene(args.scene).graph
+    except SceneGraphError as e:
+        raise UsageError(f"scene {args.scene}: {e}") from None
+    # Imported only now so that bad input is reported without loading PyBullet.
+    from scenes.extract import diff_scene_graphs, extract_scene_graph
+    from scenes.layout import plan_layout
+    from scenes.world import build_world
+
+    t0 = time.perf_counter()
+    layout = plan_layout(graph)
+    layout_s = time.perf_counter() - t0
+    with build_world(graph, layout, settle_s=args.settle) as world:
+        t1 = time.perf_counter()
+        extracted = extract_scene_graph(world)
+        extract_s = time.perf_counter() - t1
+        timings = world.timings
+        report = list(world.build_report)
+    differences = diff_scene_graphs(graph, extracted)
+    counts = {"rooms": len(graph.rooms), "furnitures": len(graph.furnitures), "objects": len(graph.objects),
+              "links": len(graph.links), "walls": len(layout.walls), "doors": sum(
+                  1 for f in layout.furniture.values() if f.door is not None)}
+    if args.json:
+        print(json.dumps({
+            "scene": args.scene, "counts": counts, "layout_s": layout_s, "build_s": timings.build_s,
+            "settle_s": timings.settle_s, "extract_s": extract_s, "build_report": report,
+            "differences": differences, "round_trip": not differences,
+        }, indent=2))
+        return EXIT_OK
+    print(f"{args.scene}: {counts['rooms']} rooms, {counts['furnitures']} furniture ({counts['doors']} with doors), "
+          f"{counts['objects']} objects, {counts['walls']} walls")
+    print(f"Timings: layout {layout_s:.2f} s, build {timings.build_s:.2f} s, settle {timings.settle_s:.2f} s "
+          f"({args.settle:g} s simulated), extract {extract_s:.2f} s")
+    print(f"Build report ({len(report)}):")
+    for line in report:
+        print(f"  - {line}")
+    print(f"Differences between the scene and the extracted graph ({len(differences)}):")
+    for line in differences:
+        print(f"  - {line}")
+    print("round trip: exact" if not differences else "round trip: DIFFERS")
+    return EXIT_OK
+
+
 # ---------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -154,6 +209,20 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("scene", help="scene graph JSON file")
     c.add_argument("--json", action="store_true", help="print a JSON object")
     c.set_defaults(func=cmd_scene_check)
+
+    sim = sub.add_parser("sim", help="PyBullet simulation tools", description="PyBullet simulation tools.")
+    sim_sub = sim.add_subparsers(dest="sim_command", required=True, metavar="COMMAND")
+    c = sim_sub.add_parser("check", help="build a scene in PyBullet, settle it and diff the extracted graph",
+                           description="Plan a layout for a scene graph, build it headless in PyBullet, let it "
+                                       "settle, read the scene graph back from the physics state and list "
+                                       "every difference from the input, with the build report (objects that "
+                                       "fell, float or interpenetrate) and timings. Exit 0 when it ran, 2 on "
+                                       "unusable input.")
+    c.add_argument("scene", help="scene graph JSON file")
+    c.add_argument("--json", action="store_true", help="print a JSON object")
+    c.add_argument("--settle", type=float, default=1.0, metavar="S",
+                   help="seconds of simulated time to settle before checking (default 1)")
+    c.set_defaults(func=cmd_sim_check)
     return parser
 
 
