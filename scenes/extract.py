@@ -21,9 +21,9 @@ import math
 
 import pybullet as p
 
-from scenes.geometry import Box
+from scenes.geometry import UNASSIGNED_ROOM, Box
 from scenes.graph import Actor, Entity, Link, SceneGraph
-from scenes.world import UNASSIGNED_ROOM, World, box_contains
+from scenes.world import World, box_contains
 
 #: A contact counts as support when its normal is within ~60 degrees of vertical.
 SUPPORT_NORMAL_Z = 0.5

@@ -13,6 +13,9 @@ from typing import Literal
 
 Shape = Literal["box", "cylinder", "articulated"]
 
+#: The layout's region for furniture that the graph puts in no room; never extracted as a room.
+UNASSIGNED_ROOM = "__unassigned__"
+
 
 @dataclass(frozen=True)
 class Box:

@@ -38,11 +38,19 @@ import re
 from dataclasses import dataclass, field
 
 from scenes.catalog import TypeSpec, lookup
-from scenes.geometry import Box, DoorPlan, Doorway, FurniturePlan, HouseLayout, ObjectPlan, RoomPlan
+from scenes.geometry import (
+    UNASSIGNED_ROOM,
+    Box,
+    DoorPlan,
+    Doorway,
+    FurniturePlan,
+    HouseLayout,
+    ObjectPlan,
+    RoomPlan,
+)
 from scenes.graph import SceneGraph
 
 #: Name of the extra room that holds furniture the graph puts in no room.
-UNASSIGNED_ROOM = "__unassigned__"
 
 WALL_T = 0.1            # wall thickness (centred on the room edge)
 WALL_H = 2.6

@@ -29,9 +29,6 @@ import pybullet as p
 from scenes.geometry import Box, DoorPlan, FurniturePlan, HouseLayout, ObjectPlan
 from scenes.graph import Actor, SceneGraph
 
-#: Room that collects furniture the graph puts in no room; never extracted as a room.
-UNASSIGNED_ROOM = "__unassigned__"
-
 TIME_STEP = 1.0 / 240.0
 
 #: Settling tolerances for the build report.

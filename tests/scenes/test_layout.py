@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from scenes.catalog import lookup
-from scenes.geometry import Box, HouseLayout
+from scenes.geometry import UNASSIGNED_ROOM, Box, HouseLayout
 from scenes.graph import Actor, Entity, Link, SceneGraph
-from scenes.layout import UNASSIGNED_ROOM, plan_layout, solid_boxes, spawn_point
+from scenes.layout import plan_layout, solid_boxes, spawn_point
 from scenes.reader import load_scene
 
 TOL = 1e-6

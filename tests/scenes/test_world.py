@@ -17,9 +17,9 @@ import pybullet as p
 import pytest
 
 from scenes.extract import diff_scene_graphs, extract_scene_graph
-from scenes.geometry import Box, DoorPlan, FurniturePlan, HouseLayout, ObjectPlan, RoomPlan
+from scenes.geometry import UNASSIGNED_ROOM, Box, DoorPlan, FurniturePlan, HouseLayout, ObjectPlan, RoomPlan
 from scenes.graph import Link, SceneGraph
-from scenes.world import UNASSIGNED_ROOM, World, box_contains, build_world
+from scenes.world import World, box_contains, build_world
 
 OPEN_ANGLE = -1.5
 
