@@ -1,0 +1,215 @@
+"""The mobile manipulator and navigation on real worlds built from scene graphs.
+
+These check physical facts in the simulation (where the hand link is, where a held
+object went, what the base touches), not the skills' own bookkeeping.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import random
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pybullet as p
+import pytest
+
+from scenes.layout import plan_layout, spawn_point
+from scenes.reader import load_scene
+from scenes.world import World, build_world
+from skills.navigation import OccupancyGrid, footprint_distance, navigate, path_length, plan_path, resolve_target
+from skills.robot import Robot
+
+COFFEE = Path(__file__).resolve().parents[2] / "examples" / "coffee_scene.json"
+
+
+def _world(path: Path) -> World:
+    graph = load_scene(path)
+    return build_world(graph, plan_layout(graph), settle_s=0.2)
+
+
+@pytest.fixture
+def world() -> Iterator[World]:
+    with _world(COFFEE) as w:
+        yield w
+
+
+def _spawn(world: World, yaw: float = 0.0) -> Robot:
+    x, y = spawn_point(world.layout, world.graph, world.agents[0].name)
+    return Robot.spawn(world, x, y, yaw)
+
+
+def _statics(world: World) -> list[int]:
+    return [*world.walls, *(world.bodies[n] for n in world.layout.furniture)]
+
+
+def _min_distance(world: World, body: int) -> float:
+    """Closest distance from `body` to any wall or furniture (inf when nothing is within 1 m)."""
+    best = math.inf
+    for s in _statics(world):
+        for pt in p.getClosestPoints(body, s, 1.0, physicsClientId=world.client):
+            best = min(best, pt[8])
+    return best
+
+
+def test_spawn_is_collision_free(world: World) -> None:
+    robot = _spawn(world)
+    x, y = spawn_point(world.layout, world.graph, "agent_0")
+    assert robot.pose() == pytest.approx((x, y, 0.0))
+    assert _min_distance(world, robot.base) > 0.0
+    assert _min_distance(world, robot.arm) > 0.0
+    (bx, by, _), _ = p.getBasePositionAndOrientation(robot.base, physicsClientId=world.client)
+    assert (bx, by) == pytest.approx((x, y))
+
+
+def test_set_base_into_wall_is_refused(world: World) -> None:
+    robot = _spawn(world)
+    before = robot.pose()
+    arm_before = p.getBasePositionAndOrientation(robot.arm, physicsClientId=world.client)
+    bedroom = next(r for r in world.layout.rooms if r.name == "bedroom_3")
+    assert not robot.set_base(bedroom.x1, before[1], 0.0)        # centred on the east wall
+    assert "wall" in robot.last_reason
+    assert robot.pose() == before
+    assert p.getBasePositionAndOrientation(robot.arm, physicsClientId=world.client) == arm_before
+    assert robot.set_base(before[0] + 0.2, before[1], 0.5)       # a free move is accepted
+    assert robot.pose() == (before[0] + 0.2, before[1], 0.5)
+
+
+def test_reach_near_succeeds_far_fails(world: World) -> None:
+    robot = _spawn(world)
+    x, y, _ = robot.pose()
+    target = (x + 0.55, y + 0.1, 0.8)
+    assert robot.reach(target), robot.last_reason
+    hand = p.getLinkState(robot.arm, robot.ee_link, computeForwardKinematics=True, physicsClientId=world.client)[4]
+    assert math.dist(hand, target) <= 0.03
+    joints = robot.joints()
+    assert not robot.reach((x + 3.0, y, 0.8))
+    assert robot.joints() == pytest.approx(joints)               # a failed reach leaves the arm alone
+    world.step(120)                                              # the motors hold the arm against gravity
+    hand = p.getLinkState(robot.arm, robot.ee_link, computeForwardKinematics=True, physicsClientId=world.client)[4]
+    assert math.dist(hand, target) <= 0.03
+
+
+def test_grasp_carry_release(world: World) -> None:
+    cid = world.client
+    robot = _spawn(world, yaw=-math.pi / 2)                      # facing the bed, south of the spawn point
+    x, y, _ = robot.pose()
+    bed = world.layout.furniture["bed_10"].body
+    mug = world.bodies["mug_12"]
+    spot = (x, bed.y + bed.hy - 0.15, bed.top + 0.05)            # on the bed's top, 0.5 m in front of the robot
+    p.resetBasePositionAndOrientation(mug, spot, (0, 0, 0, 1), physicsClientId=cid)
+    world.step(60)
+    (mx, my, mz), _ = p.getBasePositionAndOrientation(mug, physicsClientId=cid)
+    assert robot.grasp("mug_12") is not None                     # the stowed hand is too far away
+    assert robot.reach((mx, my, mz)), robot.last_reason
+    n_before = p.getNumConstraints(physicsClientId=cid)
+    assert robot.grasp("mug_12") is None
+    assert robot.held == "mug_12"
+    assert p.getNumConstraints(physicsClientId=cid) == n_before + 1
+    assert robot.reach((mx, my, mz + 0.25)), robot.last_reason   # lift: the mug comes along
+    (lx, ly, lz), _ = p.getBasePositionAndOrientation(mug, physicsClientId=cid)
+    assert lz == pytest.approx(mz + 0.25, abs=0.03)
+    assert robot.set_base(x + 0.3, y, -math.pi / 2)
+    (cx, cy, cz), _ = p.getBasePositionAndOrientation(mug, physicsClientId=cid)
+    assert (cx - lx, cy - ly, cz - lz) == pytest.approx((0.3, 0.0, 0.0), abs=0.01)
+    world.step(60)                                               # the constraint keeps it in the hand
+    (sx, sy, sz), _ = p.getBasePositionAndOrientation(mug, physicsClientId=cid)
+    assert math.dist((sx, sy, sz), (cx, cy, cz)) < 0.02
+    assert robot.release() is None
+    assert robot.held is None
+    assert p.getNumConstraints(physicsClientId=cid) == n_before
+    world.step(240)
+    (_, _, fz), _ = p.getBasePositionAndOrientation(mug, physicsClientId=cid)
+    lin, _ = p.getBaseVelocity(mug, physicsClientId=cid)
+    assert fz < sz - 0.15                                        # it fell back onto the bed
+    assert fz == pytest.approx(bed.top + 0.05, abs=0.03)
+    assert math.hypot(*lin) < 0.05                               # and rests there
+    assert robot.release() == "holding nothing"
+    assert robot.reach((x + 0.3 + 0.4, y - 0.2, 1.0)), robot.last_reason   # hand away: collisions come back
+    assert not robot._pending
+
+
+def test_astar_optimal_path_around_obstacle() -> None:
+    grid = OccupancyGrid.empty(10, 10)
+    grid.occupied[5, 0:8] = True                                 # a wall with a gap at the top
+    path = plan_path(grid, (0.5, 0.5), [(9.5, 0.5)], stop_within=0.0)
+    assert path is not None
+    assert path[0] == (0.5, 0.5) and path[-1] == (9.5, 0.5)
+    # Around the wall end without cutting its corner: (0,0)->(4,8), (5,8), (6,8), ->(9,0).
+    assert path_length(path) == pytest.approx(7 * math.sqrt(2) + 11)
+    for (ax, ay), (bx, by) in itertools.pairwise(path):
+        i, j, k, m = int(ax), int(ay), int(bx), int(by)
+        assert max(abs(i - k), abs(j - m)) == 1
+        assert not grid.occupied[k, m]
+        if i != k and j != m:
+            assert not grid.occupied[i, m] and not grid.occupied[k, j]
+    grid.occupied[5, :] = True                                   # now walled off
+    assert plan_path(grid, (0.5, 0.5), [(9.5, 0.5)], stop_within=0.0) is None
+
+
+def test_navigate_to_other_room_through_doorway(world: World) -> None:
+    robot = _spawn(world)
+    start = robot.pose()
+    target = "couch_7"                                           # living room; the robot is in the bedroom
+    assert world.layout.furniture[target].room != "bedroom_3"
+    result = navigate(world, robot, target)
+    assert result.ok, result.reason
+    couch = world.layout.furniture[target].body
+    x, y, _ = robot.pose()
+    assert float(footprint_distance(couch, x, y)) <= 1.5
+    assert world.layout.furniture[target].room == next(r.name for r in world.layout.rooms if r.contains(x, y))
+    assert result.steps == len(result.poses) > 10
+    assert result.length_m == pytest.approx(path_length([start[:2], *[q[:2] for q in result.poses]]))
+    assert result.length_m >= math.dist(start[:2], (x, y))
+    # Every pose the base took is clear of walls and furniture (replayed and measured directly).
+    for px, py, pyaw in result.poses:
+        assert robot.set_base(px, py, pyaw)
+        assert _min_distance(world, robot.base) >= 0.0
+    # Consecutive poses are one grid cell apart: no teleporting.
+    assert all(math.dist(a[:2], b[:2]) <= 0.1 * math.sqrt(2) + 1e-6 for a, b in itertools.pairwise(result.poses))
+    crossed = [d for d in world.layout.doorways
+               if any(math.hypot(px - d.x, py - d.y) <= 0.3 for px, py, _ in result.poses)]
+    assert len(crossed) >= 2                                     # bedroom -> kitchen -> living room
+
+
+def test_navigate_sealed_room_fails_without_moving(world: World) -> None:
+    cid = world.client
+    door = next(d for d in world.layout.doorways if "bedroom_3" in (d.room_a, d.room_b))
+    half = (0.2, door.width / 2 + 0.1, 1.0) if door.axis == "y" else (door.width / 2 + 0.1, 0.2, 1.0)
+    shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+    p.createMultiBody(0.0, shape, -1, (door.x, door.y, 1.0), physicsClientId=cid)
+    robot = _spawn(world)
+    before = robot.pose()
+    result = navigate(world, robot, "refrigerator_5")
+    assert not result.ok
+    assert result.reason.startswith("no path from")
+    assert "refrigerator_5" in result.reason
+    assert robot.pose() == before
+    assert result.steps == 0 and result.poses == []
+    assert navigate(world, robot, "nightstand_11").ok            # its own room is still reachable
+
+
+def test_navigate_largest_fixture_scene(tgpo_demo_dir: Path) -> None:
+    path = tgpo_demo_dir / "scenes" / "scene_graph_18.json"
+    with _world(path) as world:
+        robot = _spawn(world)
+        t0 = time.perf_counter()
+        grid = OccupancyGrid.from_world(world)
+        t_grid = time.perf_counter() - t0
+        names = sorted(world.layout.furniture)
+        random.Random(7).shuffle(names)
+        for name in names[:5]:
+            box, _, region = resolve_target(world, name)
+            t0 = time.perf_counter()
+            assert plan_path(grid, robot.pose()[:2], box, 1.5, region) is not None
+            t_astar = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            result = navigate(world, robot, name, grid=grid)
+            t_nav = time.perf_counter() - t0
+            assert result.ok, f"{name}: {result.reason}"
+            x, y, _ = robot.pose()
+            assert float(footprint_distance(box, x, y)) <= 1.5
+            print(f"{name}: grid {t_grid * 1000:.1f} ms, A* {t_astar * 1000:.0f} ms, navigate {t_nav * 1000:.0f} ms, "
+                  f"{result.length_m:.1f} m in {result.steps} steps")
