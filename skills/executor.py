@@ -1,0 +1,78 @@
+"""Plan execution in the closed loop: observe, run the skill, observe, check the transition.
+
+Why stop at the first failure: the rest of the plan was made for the state this step was
+supposed to produce; executing it anyway on a different state is guessing. The report
+keeps every step's physics time and wall time so that slow skills are visible.
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from dataclasses import dataclass, field
+
+from planner.atoms import GroundAction
+from planner.simulator import Simulator
+from skills.base import ExecutionContext
+from skills.check import check_transition, observe
+from skills.library import run_action
+
+
+@dataclass
+class ActionRecord:
+    """What one plan step did: the skill's outcome and the transition check's verdict."""
+
+    action: str
+    ok: bool
+    reason: str
+    check_ok: bool
+    missing: list[str] = field(default_factory=list)
+    unexpected: list[str] = field(default_factory=list)
+    sim_time_s: float = 0.0
+    wall_s: float = 0.0
+
+
+@dataclass
+class ExecutionReport:
+    """Per-step records; `executed` counts steps attempted, `completed` is True when the whole plan passed."""
+
+    records: list[ActionRecord] = field(default_factory=list)
+    executed: int = 0
+    completed: bool = False
+
+
+def execute_plan(ctx: ExecutionContext, plan: list[GroundAction], *, failure_prob: float = 0.0, seed: int = 0,
+                 simulator: Simulator | None = None) -> ExecutionReport:
+    """Run `plan` in order, stopping at the first failed skill or failed transition check.
+
+    `failure_prob` makes a step fail (reason "injected failure") before its skill runs,
+    drawn from a `random.Random(seed)`, to exercise the failure path reproducibly.
+    """
+    sim = simulator or Simulator()
+    rng = random.Random(seed)
+    report = ExecutionReport()
+    for action in plan:
+        t0 = time.perf_counter()
+        report.executed += 1
+        if failure_prob > 0.0 and rng.random() < failure_prob:
+            report.records.append(ActionRecord(str(action), False, "injected failure", False,
+                                               wall_s=time.perf_counter() - t0))
+            return report
+        before = observe(ctx)
+        result = run_action(ctx, action)
+        if not result.ok:
+            report.records.append(ActionRecord(str(action), False, result.reason, False,
+                                               sim_time_s=result.sim_time_s, wall_s=time.perf_counter() - t0))
+            return report
+        after = observe(ctx)
+        check = check_transition(before, action, after, sim)
+        missing = [*check.missing, *([check.error] if check.error else [])]
+        report.records.append(ActionRecord(str(action), True, "", check.ok, missing, check.unexpected,
+                                           result.sim_time_s, time.perf_counter() - t0))
+        if not check.ok:
+            return report
+    report.completed = True
+    return report
+
+
+__all__ = ["ActionRecord", "ExecutionReport", "execute_plan"]

@@ -1,0 +1,347 @@
+"""Skills for the domain's actions, run on the physics world (args are entity names, as in household.pddl).
+
+Why each skill checks physics, not symbols: the planner's preconditions are checked by
+the transition check (skills/check.py) against observations; a skill's job is to make
+the action *physically* happen or say honestly why it cannot (out of reach, a closed
+door, a full hand, no free spot). Every manipulation requires the base within
+`MANIP_RANGE` (1.5 m, the paper's navigation stop distance) of the target's AABB.
+
+Implemented: navigate, pick_from_surface, place_on_surface, open, close, power_on,
+power_off. Picking from / placing in receptacles is left out for now: in the example
+house the receptacle contents sit on cavity floors a few centimetres above the ground
+(a nightstand's book at z = 0.05 m), which the Panda on its 0.4 m base cannot reach
+(> 1 m from the shoulder from the nearest collision-free base pose), so such a skill
+could not be tested succeeding.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pybullet as p
+
+from scenes.extract import extract_scene_graph
+from scenes.world import DOOR_HOLD_TORQUE, TIME_STEP
+from skills import navigation
+from skills.base import ExecutionContext, SkillResult
+from skills.robot import body_aabb
+
+if TYPE_CHECKING:
+    from planner.atoms import GroundAction
+
+MANIP_RANGE = 1.5
+#: Navigation first tries to stop this close to a manipulation target, so the arm (about
+#: 1 m from the shoulder) can reach it; the 1.5 m of the paper is the fallback.
+ARM_STANDOFF = 0.8
+LIFT_M = 0.12
+#: Gap between a placed object's bottom and the surface when it is released.
+PLACE_DROP_M = 0.01
+SPOT_STEP_M = 0.05
+SPOT_CLEARANCE_M = 0.01
+SETTLE_MAX_S = 2.0
+REST_SPEED = 0.01
+DOOR_TOL_RAD = 0.03
+DOOR_MAX_S = 4.0
+DOOR_FORCE = 100.0
+CONTACT_M = 0.005
+
+Skill = Callable[..., SkillResult]
+
+
+# ---------------------------------------------------------------------- helpers
+def _aabb(ctx: ExecutionContext, name: str) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    return body_aabb(ctx.world.client, ctx.world.bodies[name])
+
+
+def distance_to(ctx: ExecutionContext, name: str) -> float:
+    """Horizontal distance from the robot's base centre to `name`'s current AABB footprint."""
+    lo, hi = _aabb(ctx, name)
+    x, y, _ = ctx.robot.pose()
+    dx = max(lo[0] - x, 0.0, x - hi[0])
+    dy = max(lo[1] - y, 0.0, y - hi[1])
+    return math.hypot(dx, dy)
+
+
+def _in_reach(ctx: ExecutionContext, name: str) -> SkillResult | None:
+    """None when `name` has a body within MANIP_RANGE of the base, else the failure to return."""
+    if name not in ctx.world.bodies:
+        return SkillResult(False, f"{name} has no body in the world")
+    d = distance_to(ctx, name)
+    if d > MANIP_RANGE:
+        return SkillResult(False, f"{name} is out of reach ({d:.2f} m from the robot, needs <= {MANIP_RANGE} m)")
+    return None
+
+
+def _settle(ctx: ExecutionContext, body: int) -> int:
+    """Step until `body` is at rest (or SETTLE_MAX_S); the number of steps taken."""
+    cid = ctx.world.client
+    still = 0
+    max_steps = round(SETTLE_MAX_S / TIME_STEP)
+    for k in range(1, max_steps + 1):
+        ctx.world.step()
+        lin, ang = p.getBaseVelocity(body, physicsClientId=cid)
+        still = still + 1 if math.hypot(*lin) < REST_SPEED and math.hypot(*ang) < 10 * REST_SPEED else 0
+        if still >= 24:
+            return k
+    return max_steps
+
+
+def in_contact(ctx: ExecutionContext, a: str, b: str) -> bool:
+    """Whether the bodies of `a` and `b` touch now (collision detection refreshed first)."""
+    cid = ctx.world.client
+    p.performCollisionDetection(physicsClientId=cid)
+    pts = p.getContactPoints(ctx.world.bodies[a], ctx.world.bodies[b], physicsClientId=cid)
+    return any(pt[8] <= CONTACT_M for pt in pts)
+
+
+# ---------------------------------------------------------------------- navigate
+def navigate(ctx: ExecutionContext, agent: str, source: str, target: str) -> SkillResult:
+    """Drive to `target`; the agent's recorded location must be `source` (the domain's precondition).
+
+    Objects and furniture are approached to ARM_STANDOFF when a path exists (so a pick can
+    reach), else to the 1.5 m of `navigation.navigate`; rooms are entered.
+    """
+    if agent != ctx.agent_name:
+        return SkillResult(False, f"this robot acts for {ctx.agent_name}, not {agent}")
+    if ctx.agent.location != source:
+        return SkillResult(False, f"{agent} is at {ctx.agent.location}, not {source}")
+    res = None
+    if target in ctx.world.bodies:
+        res = navigation.navigate(ctx.world, ctx.robot, target, stop_within=ARM_STANDOFF)
+        if not res.ok and res.poses:   # it moved and then failed: report that, do not retry from elsewhere
+            return SkillResult(False, res.reason, res.sim_time_s, res.steps)
+    if res is None or not res.ok:
+        res = navigation.navigate(ctx.world, ctx.robot, target)
+    return SkillResult(res.ok, res.reason, res.sim_time_s, res.steps)
+
+
+# ---------------------------------------------------------------------- pick and place
+def pick_from_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str) -> SkillResult:
+    """Reach the top of `obj`, grasp it and lift it clear of `surface`."""
+    robot = ctx.robot
+    if robot.held is not None:
+        return SkillResult(False, f"hand is not empty: holding {robot.held}")
+    for name in (obj, surface):
+        fail = _in_reach(ctx, name)
+        if fail is not None:
+            return fail
+    lo, hi = _aabb(ctx, obj)
+    top = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.01)
+    if not robot.reach(top):
+        return SkillResult(False, f"{obj} is out of reach of the arm: {robot.last_reason}")
+    err = robot.grasp(obj)
+    if err is not None:
+        robot.stow()
+        return SkillResult(False, f"cannot grasp {obj}: {err}")
+    if not robot.reach((top[0], top[1], top[2] + LIFT_M)):
+        robot.release()
+        robot.stow()
+        return SkillResult(False, f"cannot lift {obj}: {robot.last_reason}")
+    return SkillResult(True, "")
+
+
+def free_spots(ctx: ExecutionContext, obj: str, surface: str) -> list[tuple[float, float]]:
+    """Points on `surface`'s top where `obj`'s footprint overlaps no other object's AABB, nearest the robot first.
+
+    The top face is the surface's planned body top (furniture) or its AABB top (an object
+    used as a surface); the footprint is the held object's current AABB size.
+    """
+    world = ctx.world
+    lo, hi = _aabb(ctx, obj)
+    hx, hy = (hi[0] - lo[0]) / 2 + SPOT_CLEARANCE_M, (hi[1] - lo[1]) / 2 + SPOT_CLEARANCE_M
+    slo, shi = _aabb(ctx, surface)
+    top = surface_top(ctx, surface)
+    others = []
+    for name in world.layout.objects:
+        if name in (obj, surface) or name not in world.bodies:
+            continue
+        a, b = _aabb(ctx, name)
+        if b[2] >= top - 0.02 and a[2] <= top + 0.5:     # stands on (or just above) that top
+            others.append((a, b))
+    xs = np.arange(slo[0] + hx, shi[0] - hx + 1e-9, SPOT_STEP_M)
+    ys = np.arange(slo[1] + hy, shi[1] - hy + 1e-9, SPOT_STEP_M)
+    spots = []
+    for x in xs:
+        for y in ys:
+            if all(x + hx <= a[0] or x - hx >= b[0] or y + hy <= a[1] or y - hy >= b[1] for a, b in others):
+                spots.append((float(x), float(y)))
+    rx, ry, _ = ctx.robot.pose()
+    spots.sort(key=lambda s: math.hypot(s[0] - rx, s[1] - ry))
+    return spots
+
+
+def surface_top(ctx: ExecutionContext, surface: str) -> float:
+    """Height of `surface`'s top face."""
+    plan = ctx.world.layout.furniture.get(surface)
+    if plan is not None:
+        return plan.support_z
+    return _aabb(ctx, surface)[1][2]
+
+
+def place_on_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str) -> SkillResult:
+    """Lower the held `obj` onto a free spot of `surface`, release it, let it settle, verify the contact."""
+    robot, world = ctx.robot, ctx.world
+    if robot.held != obj:
+        return SkillResult(False, f"not holding {obj} (holding {robot.held})")
+    fail = _in_reach(ctx, surface)
+    if fail is not None:
+        return fail
+    spots = free_spots(ctx, obj, surface)
+    if not spots:
+        return SkillResult(False, f"no free spot on {surface}")
+    lo, hi = _aabb(ctx, obj)
+    ee = robot.ee_position()
+    off_x, off_y = ee[0] - (lo[0] + hi[0]) / 2, ee[1] - (lo[1] + hi[1]) / 2
+    drop = ee[2] - lo[2]
+    top = surface_top(ctx, surface)
+    last = ""
+    for x, y in spots:
+        if robot.reach((x + off_x, y + off_y, top + drop + PLACE_DROP_M)):
+            break
+        last = robot.last_reason
+    else:
+        return SkillResult(False, f"no free spot on {surface} within reach of the arm ({len(spots)} free): {last}")
+    robot.release()
+    body = world.bodies[obj]
+    steps = _settle(ctx, body)
+    robot.stow()
+    steps += _settle(ctx, body)
+    if not in_contact(ctx, obj, surface):
+        (px, py, pz), _ = p.getBasePositionAndOrientation(body, physicsClientId=world.client)
+        return SkillResult(False, f"{obj} did not come to rest on {surface} (it is at ({px:.2f}, {py:.2f}, "
+                                  f"{pz:.2f}))", steps * TIME_STEP, steps)
+    return SkillResult(True, "", steps * TIME_STEP, steps)
+
+
+# ---------------------------------------------------------------------- open and close
+def _drive_door(ctx: ExecutionContext, name: str, target: float) -> SkillResult:
+    """Drive the door joint with a position motor until it is within DOOR_TOL_RAD of `target`.
+
+    The world's hinge-friction motor (zero-velocity) is restored afterwards so the door
+    stays where it was driven; a door blocked by the robot or anything else fails.
+    """
+    world = ctx.world
+    door = world.doors[name]
+    cid = world.client
+    p.setJointMotorControl2(door.body, door.joint, p.POSITION_CONTROL, targetPosition=target, force=DOOR_FORCE,
+                            maxVelocity=1.5, physicsClientId=cid)
+    max_steps = round(DOOR_MAX_S / TIME_STEP)
+    steps = 0
+    try:
+        while steps < max_steps:
+            world.step()
+            steps += 1
+            if abs(world.door_angle(name) - target) < DOOR_TOL_RAD:
+                break
+    finally:
+        p.setJointMotorControl2(door.body, door.joint, p.VELOCITY_CONTROL, targetVelocity=0.0,
+                                force=DOOR_HOLD_TORQUE, physicsClientId=cid)
+    angle = world.door_angle(name)
+    if abs(angle - target) >= DOOR_TOL_RAD:
+        return SkillResult(False, f"door of {name} blocked at {math.degrees(angle):.0f} deg "
+                                  f"(target {math.degrees(target):.0f} deg)", steps * TIME_STEP, steps)
+    return SkillResult(True, "", steps * TIME_STEP, steps)
+
+
+def _open_close(ctx: ExecutionContext, agent: str, name: str, opening: bool) -> SkillResult:
+    if ctx.robot.held is not None:
+        return SkillResult(False, f"hand is not empty: holding {ctx.robot.held}")
+    fail = _in_reach(ctx, name)
+    if fail is not None:
+        return fail
+    world = ctx.world
+    if name in world.doors:
+        plan = world.doors[name].plan
+        return _drive_door(ctx, name, plan.open_angle if opening else 0.0)
+    states = world.states.get(name, {})
+    if states.get("can_be_opened") is True:
+        states["is_open"] = opening
+        return SkillResult(True, "")
+    return SkillResult(False, f"{name} cannot be opened")
+
+
+def open_(ctx: ExecutionContext, agent: str, name: str) -> SkillResult:
+    """Open `name`: swing its door to the open angle, or (no door) set the store's is_open."""
+    return _open_close(ctx, agent, name, True)
+
+
+def close(ctx: ExecutionContext, agent: str, name: str) -> SkillResult:
+    """Close `name`: swing its door to 0, or (no door) clear the store's is_open."""
+    return _open_close(ctx, agent, name, False)
+
+
+# ---------------------------------------------------------------------- power
+def _powerable(ctx: ExecutionContext, name: str) -> SkillResult | dict[str, bool]:
+    fail = _in_reach(ctx, name)
+    if fail is not None:
+        return fail
+    states = ctx.world.states.get(name)
+    if states is None or states.get("is_powerable") is not True:
+        return SkillResult(False, f"{name} is not powerable")
+    return states
+
+
+def power_on(ctx: ExecutionContext, agent: str, name: str) -> SkillResult:
+    """Switch `name` on; a heating device heats what the extractor sees on or in it, a heater heats itself."""
+    states = _powerable(ctx, name)
+    if isinstance(states, SkillResult):
+        return states
+    states["is_powered_on"] = True
+    if states.get("is_heater") is True:
+        states["is_heated"] = True
+    if states.get("is_heating_device") is True:
+        for link in extract_scene_graph(ctx.world).links:
+            if link.parent == name and link.child in ctx.world.layout.objects:
+                ctx.world.states.setdefault(link.child, {})["is_heated"] = True
+    return SkillResult(True, "")
+
+
+def power_off(ctx: ExecutionContext, agent: str, name: str) -> SkillResult:
+    """Switch `name` off, which also puts its light out (the domain's power_off effect)."""
+    states = _powerable(ctx, name)
+    if isinstance(states, SkillResult):
+        return states
+    states["is_powered_on"] = False
+    if "is_light_on" in states:
+        states["is_light_on"] = False
+    return SkillResult(True, "")
+
+
+# ---------------------------------------------------------------------- dispatch
+SKILLS: dict[str, Skill] = {
+    "navigate": navigate,
+    "pick_from_surface": pick_from_surface,
+    "place_on_surface": place_on_surface,
+    "open": open_,
+    "close": close,
+    "power_on": power_on,
+    "power_off": power_off,
+}
+
+_ARITY = {"navigate": 3}
+
+
+def run_action(ctx: ExecutionContext, action: GroundAction) -> SkillResult:
+    """Run the skill of `action` and, on success, bring the agent record in step (location, holding)."""
+    skill = SKILLS.get(action.name)
+    if skill is None:
+        return SkillResult(False, f"no skill for action {action.name} yet")
+    arity = _ARITY.get(action.name, 2 if action.name in ("open", "close", "power_on", "power_off") else 3)
+    if len(action.args) != arity:
+        return SkillResult(False, f"{action.name} takes {arity} arguments, got {len(action.args)}")
+    if action.args[0] != ctx.agent_name:
+        return SkillResult(False, f"this robot acts for {ctx.agent_name}, not {action.args[0]}")
+    result = skill(ctx, *action.args)
+    if result.ok:
+        ctx.sync(action)
+    else:
+        ctx.sync(None)      # a failed skill may still have changed the hand (never the location)
+    return result
+
+
+__all__ = ["ARM_STANDOFF", "MANIP_RANGE", "SKILLS", "close", "distance_to", "free_spots", "in_contact",
+           "navigate", "open_", "pick_from_surface", "place_on_surface", "power_off", "power_on", "run_action",
+           "surface_top"]

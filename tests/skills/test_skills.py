@@ -1,0 +1,278 @@
+"""Skills, the transition check and plan execution on the coffee house.
+
+Every skill test asserts the physics afterwards (base pose, contacts with the support,
+grasp constraints, door joint angles), not only the skill's flag.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from pathlib import Path
+
+import pybullet as p
+import pytest
+
+from planner.atoms import GroundAction
+from planner.simulator import Simulator
+from scenes.layout import plan_layout, spawn_point
+from scenes.reader import load_scene
+from scenes.world import World, build_world
+from skills.base import ExecutionContext, SkillResult
+from skills.check import check_transition, observe
+from skills.executor import execute_plan
+from skills.library import ARM_STANDOFF, distance_to, in_contact, run_action
+from skills.robot import Robot
+
+COFFEE = Path(__file__).resolve().parents[2] / "examples" / "coffee_scene.json"
+
+
+@pytest.fixture
+def ctx() -> Iterator[ExecutionContext]:
+    graph = load_scene(COFFEE)
+    with build_world(graph, plan_layout(graph), settle_s=0.2) as world:
+        x, y = spawn_point(world.layout, world.graph, "agent_0")
+        yield ExecutionContext(world, Robot.spawn(world, x, y))
+
+
+def act(ctx: ExecutionContext, text: str) -> SkillResult:
+    return run_action(ctx, GroundAction.parse(text))
+
+
+def constraints(world: World) -> int:
+    return p.getNumConstraints(physicsClientId=world.client)
+
+
+def go(ctx: ExecutionContext, target: str) -> None:
+    assert act(ctx, f"(navigate agent_0 {ctx.agent.location} {target})").ok
+
+
+# ---------------------------------------------------------------------- navigate
+def test_navigate_reaches_target_and_updates_location(ctx: ExecutionContext) -> None:
+    res = act(ctx, "(navigate agent_0 bedroom_3 nightstand_11)")
+    assert res.ok, res.reason
+    assert distance_to(ctx, "nightstand_11") <= ARM_STANDOFF + 1e-6
+    assert ctx.robot.collision() is None
+    assert ctx.agent.location == "nightstand_11"
+    assert res.sim_time_s > 0
+
+
+def test_navigate_from_wrong_location_fails_and_stays(ctx: ExecutionContext) -> None:
+    before = ctx.robot.pose()
+    res = act(ctx, "(navigate agent_0 kitchen_1 nightstand_11)")
+    assert not res.ok and "not kitchen_1" in res.reason
+    assert ctx.robot.pose() == before
+    assert ctx.agent.location == "bedroom_3"
+
+
+# ---------------------------------------------------------------------- open and close
+def test_open_and_close_drive_the_door_joint(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    go(ctx, "nightstand_11")
+    res = act(ctx, "(open agent_0 nightstand_11)")
+    assert res.ok, res.reason
+    assert world.door_angle("nightstand_11") == pytest.approx(world.doors["nightstand_11"].plan.open_angle, abs=0.03)
+    assert res.steps > 0
+    world.step(240)                     # the hinge holds the door where it was driven
+    assert world.is_open("nightstand_11")
+    res = act(ctx, "(close agent_0 nightstand_11)")
+    assert res.ok, res.reason
+    assert world.door_angle("nightstand_11") == pytest.approx(0.0, abs=0.03)
+    assert not world.is_open("nightstand_11")
+
+
+def test_open_out_of_reach_leaves_the_door_closed(ctx: ExecutionContext) -> None:
+    res = act(ctx, "(open agent_0 refrigerator_5)")
+    assert not res.ok and "out of reach" in res.reason
+    assert ctx.world.door_angle("refrigerator_5") == pytest.approx(0.0, abs=1e-3)
+
+
+def test_close_with_a_full_hand_fails(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    world.set_door_angle("refrigerator_5", world.doors["refrigerator_5"].plan.open_angle)
+    go(ctx, "mug_12")
+    assert act(ctx, "(pick_from_surface agent_0 mug_12 kitchen_counter_4)").ok
+    res = act(ctx, "(close agent_0 refrigerator_5)")
+    assert not res.ok and "hand is not empty" in res.reason
+    assert world.door_angle("refrigerator_5") == pytest.approx(world.doors["refrigerator_5"].plan.open_angle, abs=1e-3)
+
+
+# ---------------------------------------------------------------------- pick and place
+def test_pick_from_surface_grasps_and_lifts(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    go(ctx, "mug_12")
+    n = constraints(world)
+    res = act(ctx, "(pick_from_surface agent_0 mug_12 kitchen_counter_4)")
+    assert res.ok, res.reason
+    assert ctx.robot.held == "mug_12" and ctx.agent.holding == "mug_12"
+    assert constraints(world) == n + 1
+    info = p.getConstraintInfo(p.getConstraintUniqueId(n, physicsClientId=world.client), physicsClientId=world.client)
+    assert info[0] == ctx.robot.arm and info[2] == world.bodies["mug_12"]
+    assert not in_contact(ctx, "mug_12", "kitchen_counter_4")
+    lo, _ = p.getAABB(world.bodies["mug_12"], physicsClientId=world.client)
+    assert lo[2] > world.layout.furniture["kitchen_counter_4"].support_z + 0.05
+    state = observe(ctx)
+    assert ("holding", "agent_0", "mug_12") in state.atoms
+    assert not any(a[0] == "item_on_surface" and a[1] == "mug_12" for a in state.atoms)
+
+
+def test_pick_out_of_reach_leaves_the_object(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    before = world.pose("mug_12")
+    n = constraints(world)
+    res = act(ctx, "(pick_from_surface agent_0 mug_12 kitchen_counter_4)")
+    assert not res.ok and "out of reach" in res.reason
+    assert ctx.robot.held is None and constraints(world) == n
+    assert in_contact(ctx, "mug_12", "kitchen_counter_4")
+    assert world.pose("mug_12")[0] == pytest.approx(before[0], abs=1e-4)
+
+
+def test_pick_with_a_full_hand_fails(ctx: ExecutionContext) -> None:
+    go(ctx, "mug_12")
+    assert act(ctx, "(pick_from_surface agent_0 mug_12 kitchen_counter_4)").ok
+    n = constraints(ctx.world)
+    res = act(ctx, "(pick_from_surface agent_0 coffee_maker_13 kitchen_counter_4)")
+    assert not res.ok and "hand is not empty" in res.reason
+    assert constraints(ctx.world) == n
+    assert in_contact(ctx, "coffee_maker_13", "kitchen_counter_4")
+
+
+def test_place_on_surface_rests_on_the_support(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    go(ctx, "mug_12")
+    assert act(ctx, "(pick_from_surface agent_0 mug_12 kitchen_counter_4)").ok
+    n = constraints(world)
+    go(ctx, "coffee_table_9")
+    res = act(ctx, "(place_on_surface agent_0 mug_12 coffee_table_9)")
+    assert res.ok, res.reason
+    assert ctx.robot.held is None and ctx.agent.holding is None
+    assert constraints(world) == n - 1
+    assert in_contact(ctx, "mug_12", "coffee_table_9")
+    lo, hi = p.getAABB(world.bodies["mug_12"], physicsClientId=world.client)
+    assert lo[2] == pytest.approx(world.layout.furniture["coffee_table_9"].support_z, abs=0.02)
+    tlo, thi = p.getAABB(world.bodies["table_lamp_15"], physicsClientId=world.client)
+    assert hi[0] <= tlo[0] or lo[0] >= thi[0] or hi[1] <= tlo[1] or lo[1] >= thi[1]   # not on the lamp
+    assert in_contact(ctx, "table_lamp_15", "coffee_table_9")
+    assert ("item_on_surface", "mug_12", "coffee_table_9") in observe(ctx).atoms
+
+
+def test_place_out_of_reach_keeps_holding(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    go(ctx, "mug_12")
+    assert act(ctx, "(pick_from_surface agent_0 mug_12 kitchen_counter_4)").ok
+    n = constraints(world)
+    res = act(ctx, "(place_on_surface agent_0 mug_12 coffee_table_9)")
+    assert not res.ok and "out of reach" in res.reason
+    assert ctx.robot.held == "mug_12" and constraints(world) == n
+    assert not in_contact(ctx, "mug_12", "coffee_table_9")
+
+
+def test_place_without_a_free_spot_fails_honestly(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    go(ctx, "mug_12")
+    assert act(ctx, "(pick_from_surface agent_0 mug_12 kitchen_counter_4)").ok
+    go(ctx, "sink_6")
+    held_at = world.pose("mug_12")[0]
+    # The sponge's top (0.10 x 0.07 m) is smaller than the mug's footprint.
+    res = act(ctx, "(place_on_surface agent_0 mug_12 dish_sponge_17)")
+    assert not res.ok and res.reason == "no free spot on dish_sponge_17"
+    assert ctx.robot.held == "mug_12"
+    assert world.pose("mug_12")[0] == pytest.approx(held_at, abs=1e-6)
+
+
+# ---------------------------------------------------------------------- power
+def test_power_on_and_off(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    go(ctx, "floor_lamp_8")
+    pose = ctx.robot.pose()
+    world.states["floor_lamp_8"]["is_heater"] = True
+    world.states["floor_lamp_8"]["is_light_on"] = True
+    assert act(ctx, "(power_on agent_0 floor_lamp_8)").ok
+    assert world.states["floor_lamp_8"]["is_powered_on"] is True
+    assert world.states["floor_lamp_8"]["is_heated"] is True
+    assert act(ctx, "(power_off agent_0 floor_lamp_8)").ok
+    assert world.states["floor_lamp_8"]["is_powered_on"] is False
+    assert world.states["floor_lamp_8"]["is_light_on"] is False
+    assert ctx.robot.pose() == pose
+
+
+def test_power_on_heating_device_heats_what_is_on_it(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    go(ctx, "coffee_table_9")
+    world.states["coffee_table_9"].update(is_powerable=True, is_heating_device=True, is_powered_on=False)
+    assert act(ctx, "(power_on agent_0 coffee_table_9)").ok
+    assert world.states["table_lamp_15"].get("is_heated") is True
+    assert "is_heated" not in world.states["mug_12"]
+    assert in_contact(ctx, "table_lamp_15", "coffee_table_9")
+
+
+def test_power_failures(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    res = act(ctx, "(power_on agent_0 floor_lamp_8)")
+    assert not res.ok and "out of reach" in res.reason
+    assert world.states["floor_lamp_8"]["is_powered_on"] is False
+    go(ctx, "coffee_table_9")
+    res = act(ctx, "(power_on agent_0 coffee_table_9)")
+    assert not res.ok and "not powerable" in res.reason
+    assert "is_powered_on" not in world.states["coffee_table_9"]
+
+
+def test_unimplemented_action_is_reported(ctx: ExecutionContext) -> None:
+    res = act(ctx, "(pick_from_receptacle agent_0 book_16 nightstand_11)")
+    assert not res.ok and res.reason == "no skill for action pick_from_receptacle yet"
+
+
+# ---------------------------------------------------------------------- check and executor
+def test_check_transition_reports_missing_and_unexpected(ctx: ExecutionContext) -> None:
+    before = observe(ctx)
+    action = GroundAction.parse("(navigate agent_0 bedroom_3 nightstand_11)")
+    check = check_transition(before, action, before, Simulator())
+    assert not check.ok
+    assert check.missing == ["(agent_at agent_0 nightstand_11)"]
+    assert check.unexpected == ["(agent_at agent_0 bedroom_3)"]
+    bad = check_transition(before, GroundAction.parse("(open agent_0 refrigerator_5)"), before, Simulator())
+    assert not bad.ok and "not applicable" in bad.error
+
+
+PLAN = [
+    "(navigate agent_0 bedroom_3 nightstand_11)",
+    "(open agent_0 nightstand_11)",
+    "(close agent_0 nightstand_11)",
+    "(navigate agent_0 nightstand_11 mug_12)",
+    "(pick_from_surface agent_0 mug_12 kitchen_counter_4)",
+    "(navigate agent_0 mug_12 coffee_table_9)",
+    "(place_on_surface agent_0 mug_12 coffee_table_9)",
+    "(navigate agent_0 coffee_table_9 floor_lamp_8)",
+    "(power_on agent_0 floor_lamp_8)",
+    "(power_off agent_0 floor_lamp_8)",
+]
+
+
+def test_execute_plan_end_to_end(ctx: ExecutionContext) -> None:
+    report = execute_plan(ctx, [GroundAction.parse(s) for s in PLAN])
+    bad = [r for r in report.records if not (r.ok and r.check_ok)]
+    assert not bad, bad
+    assert report.completed and report.executed == len(PLAN)
+    assert all(r.wall_s > 0 for r in report.records)
+    assert in_contact(ctx, "mug_12", "coffee_table_9")
+    assert ctx.world.door_angle("nightstand_11") == pytest.approx(0.0, abs=0.03)
+    assert ctx.robot.held is None and constraints(ctx.world) == 0
+
+
+def test_brief_plan_stops_at_the_receptacle_pick(ctx: ExecutionContext) -> None:
+    plan = ["(navigate agent_0 bedroom_3 nightstand_11)", "(open agent_0 nightstand_11)",
+            "(navigate agent_0 nightstand_11 book_16)", "(pick_from_receptacle agent_0 book_16 nightstand_11)"]
+    report = execute_plan(ctx, [GroundAction.parse(s) for s in plan])
+    assert [r.check_ok for r in report.records[:3]] == [True, True, True]
+    assert report.records[3].reason == "no skill for action pick_from_receptacle yet"
+    assert not report.completed and report.executed == 4
+    assert ctx.world.is_open("nightstand_11")
+
+
+def test_injected_failure_stops_at_the_first_action(ctx: ExecutionContext) -> None:
+    pose = ctx.robot.pose()
+    report = execute_plan(ctx, [GroundAction.parse(s) for s in PLAN], failure_prob=1.0, seed=3)
+    assert report.executed == 1 and not report.completed
+    assert report.records[0].reason == "injected failure" and not report.records[0].ok
+    assert ctx.robot.pose() == pose and ctx.agent.location == "bedroom_3"
+    assert math.isfinite(report.records[0].wall_s)
