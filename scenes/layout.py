@@ -23,7 +23,10 @@ How the house is laid out, and why:
   hollow carcass: `body` is its envelope, `cavity` the inside, open at the front (south
   band and free rows face +y, the north band faces -y). A piece gets a revolute door on
   that front when its type has one or when it `can_be_opened` and has a cavity; the door
-  panel lies just outside the front face. An object with `in` children is an open-topped
+  panel lies just outside the front face. The interior floor of a furniture cavity sits
+  at `PLINTH_Z` (0.30 m) on a solid plinth (the carcass's bottom panel), where the arm on
+  its 0.4 m base reaches it; a piece whose cavity would be lower than `MIN_CAVITY_H` is
+  made taller (reported as a stretch). An object with `in` children is an open-topped
   container (`ObjectPlan.cavity`). `body_parts` gives the solid panels of a hollow body.
 * **Unassigned furniture** (no room in the graph) goes into an extra room
   `UNASSIGNED_ROOM` that is not in the graph; the extractor must give such furniture no
@@ -62,6 +65,8 @@ DOOR_COLUMN = 1.4       # free strip at each room's west end, for doorways and p
 DOORWAY_W = 1.0
 MIN_ROOM = 3.0
 CARCASS_T = 0.03        # wall thickness of hollow furniture
+PLINTH_Z = 0.30         # a floor-standing cavity's interior floor height (a solid plinth below it)
+MIN_CAVITY_H = 0.4      # a furniture cavity is at least this tall (room for a top-down hand; the body grows)
 CONTAINER_T = 0.01      # wall thickness of an object container
 DOOR_T = 0.02           # door panel thickness
 MAX_FURN_W = 4.0        # furniture grows along x up to this before it grows in depth
@@ -101,7 +106,7 @@ class _Node:
 
     def cavity_dims(self) -> tuple[float, float, float]:
         if self.kind == "furniture":
-            return self.w - 2 * CARCASS_T, self.d - CARCASS_T, self.h - 2 * CARCASS_T
+            return self.w - 2 * CARCASS_T, self.d - CARCASS_T, self.h - PLINTH_Z - CARCASS_T
         return self.w - 2 * CONTAINER_T, self.d - 2 * CONTAINER_T, self.h - CONTAINER_T
 
 
@@ -215,6 +220,10 @@ class _Sizer:
         if node.kind == "furniture":
             can_open = bool(getattr(self.graph.entity(name), "states", {}).get("can_be_opened", False))
             node.door = node.spec.has_door or (node.hollow and can_open)
+        plinth_h = 0.0
+        if node.hollow and node.kind == "furniture":
+            plinth_h = max(0.0, MIN_CAVITY_H - node.cavity_dims()[2])
+            node.h += plinth_h
         cap = MAX_FURN_W if node.kind == "furniture" else MAX_OBJ_W
         env_w, env_d = node.w, node.d
         on_items = [(c, self.nodes[c].env_w, self.nodes[c].env_d) for c in node.on]
@@ -255,6 +264,8 @@ class _Sizer:
                 what.append(f"{len(node.on)} on it")
             if node.inn:
                 what.append(f"{len(node.inn)} in it")
+            if plinth_h > 1e-9:
+                what.append(f"a {MIN_CAVITY_H:.2f} m cavity over its {PLINTH_Z:.2f} m plinth")
             self.report.append(f"stretched {node.name} ({node.type}) from {_fmt(w0, d0, h0)} to "
                                f"{_fmt(node.w, node.d, node.h)} to hold {' and '.join(what)}")
 
@@ -450,7 +461,7 @@ def _furniture_plan(node: _Node, room: str, x0: float, y_back: float, facing: in
     cavity = door = None
     if node.hollow:
         cw, cd, ch = node.cavity_dims()
-        cavity = Box(cx, cy + facing * CARCASS_T / 2, CARCASS_T + ch / 2, cw / 2, cd / 2, ch / 2)
+        cavity = Box(cx, cy + facing * CARCASS_T / 2, PLINTH_Z + ch / 2, cw / 2, cd / 2, ch / 2)
     if node.door:
         front = cy + facing * node.d / 2
         if facing > 0:

@@ -34,7 +34,8 @@ class ActionRecord:
 
 @dataclass
 class ExecutionReport:
-    """Per-step records; `executed` counts steps attempted, `completed` is True when the whole plan passed."""
+    """Per-step records; `executed` counts actions whose skill succeeded, `completed` is True when the whole
+    plan ran with every transition check passing."""
 
     records: list[ActionRecord] = field(default_factory=list)
     executed: int = 0
@@ -53,7 +54,6 @@ def execute_plan(ctx: ExecutionContext, plan: list[GroundAction], *, failure_pro
     report = ExecutionReport()
     for action in plan:
         t0 = time.perf_counter()
-        report.executed += 1
         if failure_prob > 0.0 and rng.random() < failure_prob:
             report.records.append(ActionRecord(str(action), False, "injected failure", False,
                                                wall_s=time.perf_counter() - t0))
@@ -64,6 +64,7 @@ def execute_plan(ctx: ExecutionContext, plan: list[GroundAction], *, failure_pro
             report.records.append(ActionRecord(str(action), False, result.reason, False,
                                                sim_time_s=result.sim_time_s, wall_s=time.perf_counter() - t0))
             return report
+        report.executed += 1
         after = observe(ctx)
         check = check_transition(before, action, after, sim)
         missing = [*check.missing, *([check.error] if check.error else [])]

@@ -6,12 +6,13 @@ the action *physically* happen or say honestly why it cannot (out of reach, a cl
 door, a full hand, no free spot). Every manipulation requires the base within
 `MANIP_RANGE` (1.5 m, the paper's navigation stop distance) of the target's AABB.
 
-Implemented: navigate, pick_from_surface, place_on_surface, open, close, power_on,
-power_off. Picking from / placing in receptacles is left out for now: in the example
-house the receptacle contents sit on cavity floors a few centimetres above the ground
-(a nightstand's book at z = 0.05 m), which the Panda on its 0.4 m base cannot reach
-(> 1 m from the shoulder from the nearest collision-free base pose), so such a skill
-could not be tested succeeding.
+Implemented: navigate, pick_from_surface, place_on_surface, pick_from_receptacle, open,
+close, power_on, power_off. Cavity floors stand on a 0.30 m plinth (scenes/layout.py), so
+the arm reaches into them. A receptacle must be open: a door past half its open angle
+(`World.is_open`), or, with no door, `is_open` in the state store. The hand reaches in
+top-down, from the base's pose or from a collision-checked pose in front of the opening,
+grasps, lifts 1 cm off the floor and withdraws through the open front. Not implemented
+yet: place_in_receptacle, place_next_to_*.
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pybullet as p
 
-from scenes.extract import extract_scene_graph
-from scenes.world import DOOR_HOLD_TORQUE, TIME_STEP
+from scenes.extract import CAVITY_MARGIN_M, extract_scene_graph
+from scenes.geometry import Box
+from scenes.world import DOOR_HOLD_TORQUE, TIME_STEP, box_contains
 from skills import navigation
 from skills.base import ExecutionContext, SkillResult
 from skills.robot import body_aabb
@@ -37,6 +39,8 @@ MANIP_RANGE = 1.5
 #: 1 m from the shoulder) can reach it; the 1.5 m of the paper is the fallback.
 ARM_STANDOFF = 0.8
 LIFT_M = 0.12
+#: Lift inside a furniture cavity before withdrawing through its front (the hand is under the top panel).
+INNER_LIFT_M = 0.01
 #: Gap between a placed object's bottom and the surface when it is released.
 PLACE_DROP_M = 0.01
 SPOT_STEP_M = 0.05
@@ -216,6 +220,183 @@ def place_on_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str) 
     return SkillResult(True, "", steps * TIME_STEP, steps)
 
 
+# ---------------------------------------------------------------------- receptacles
+def _cavity_now(ctx: ExecutionContext, r: str) -> Box | None:
+    """`r`'s cavity (furniture or object container) in its body's current pose, as scenes/extract.py sees it."""
+    world = ctx.world
+    plan = world.layout.furniture.get(r) or world.layout.objects.get(r)
+    cavity = getattr(plan, "cavity", None)
+    if plan is None or cavity is None or r not in world.bodies:
+        return None
+    body = plan.body
+    c, s = math.cos(-body.yaw), math.sin(-body.yaw)
+    dx, dy = cavity.x - body.x, cavity.y - body.y
+    local = (c * dx - s * dy, s * dx + c * dy, cavity.z - body.z)
+    pos, orn = p.getBasePositionAndOrientation(world.bodies[r], physicsClientId=world.client)
+    centre, _ = p.multiplyTransforms(pos, orn, local, (0.0, 0.0, 0.0, 1.0))
+    yaw = p.getEulerFromQuaternion(orn)[2] + cavity.yaw - body.yaw
+    return Box(centre[0], centre[1], centre[2], cavity.hx, cavity.hy, cavity.hz, yaw)
+
+
+def inside_cavity(ctx: ExecutionContext, obj: str, r: str) -> bool:
+    """Whether `obj`'s centre lies in `r`'s cavity (the extractor's containment test)."""
+    cavity = _cavity_now(ctx, r)
+    if cavity is None:
+        return False
+    pos, _ = p.getBasePositionAndOrientation(ctx.world.bodies[obj], physicsClientId=ctx.world.client)
+    return box_contains(cavity, *pos, CAVITY_MARGIN_M)
+
+
+def _receptacle_ready(ctx: ExecutionContext, r: str) -> SkillResult | None:
+    """None when `r` has a cavity that is open (door past half-open, or store is_open), else the failure."""
+    world = ctx.world
+    if _cavity_now(ctx, r) is None:
+        return SkillResult(False, f"{r} is not a receptacle (it has no cavity)")
+    if r in world.doors:
+        if not world.is_open(r):
+            return SkillResult(False, f"{r} is closed")
+    elif world.states.get(r, {}).get("can_be_opened") is True and world.states[r].get("is_open") is not True:
+        return SkillResult(False, f"{r} is closed")
+    return None
+
+
+def _facing(ctx: ExecutionContext, r: str) -> tuple[float, float] | None:
+    """Unit (x, y) direction out of `r`'s open front (None for an open-topped object container)."""
+    plan = ctx.world.layout.furniture.get(r)
+    if plan is None or plan.cavity is None:
+        return None
+    b, cav = plan.body, plan.cavity
+    c, s = math.cos(-b.yaw), math.sin(-b.yaw)
+    ly = s * (cav.x - b.x) + c * (cav.y - b.y)
+    sign = 1.0 if ly >= 0 else -1.0
+    return -math.sin(b.yaw) * sign, math.cos(b.yaw) * sign
+
+
+def _line_clear_move(ctx: ExecutionContext, x: float, y: float, yaw: float) -> bool:
+    """Drive the base to (x, y, yaw) straight or along an L (x first or y first), collision-checked every 5 cm.
+
+    False, and the base put back, when every such route is blocked.
+    """
+    robot = ctx.robot
+    x0, y0, yaw0 = robot.pose()
+
+    def leg(xa: float, ya: float, xb: float, yb: float, ya_yaw: float, yb_yaw: float) -> bool:
+        n = max(1, math.ceil(math.hypot(xb - xa, yb - ya) / 0.05))
+        dyaw = math.atan2(math.sin(yb_yaw - ya_yaw), math.cos(yb_yaw - ya_yaw))
+        return all(robot.set_base(xa + k / n * (xb - xa), ya + k / n * (yb - ya), ya_yaw + k / n * dyaw)
+                   for k in range(1, n + 1))
+
+    for via in (None, (x, y0), (x0, y)):
+        if via is None:
+            ok = leg(x0, y0, x, y, yaw0, yaw)
+        else:
+            ok = leg(x0, y0, via[0], via[1], yaw0, yaw0) and leg(via[0], via[1], x, y, yaw0, yaw)
+        if ok:
+            return True
+        robot.set_base(x0, y0, yaw0)
+    return False
+
+
+def _front_poses(ctx: ExecutionContext, r: str, point: tuple[float, float]) -> list[tuple[float, float, float]]:
+    """Base poses in front of `r`'s opening, facing `point`, within MANIP_RANGE of `r`, nearest the robot first."""
+    facing = _facing(ctx, r)
+    if facing is None:
+        return []
+    fx, fy = facing
+    lo, hi = _aabb(ctx, r)
+    plan = ctx.world.layout.furniture[r]
+    b = plan.body
+    front = (b.x + fx * b.hy, b.y + fy * b.hy) if abs(fy) >= abs(fx) else (b.x + fx * b.hx, b.y + fy * b.hx)
+    out = []
+    for back in (0.35, 0.4, 0.5, 0.6):
+        for side in (0.0, -0.1, 0.1, -0.2, 0.2):
+            bx = point[0] * abs(fy) + front[0] * abs(fx) + fx * back + side * -fy
+            by = point[1] * abs(fx) + front[1] * abs(fy) + fy * back + side * fx
+            yaw = math.atan2(point[1] - by, point[0] - bx)
+            dx = max(lo[0] - bx, 0.0, bx - hi[0])
+            dy = max(lo[1] - by, 0.0, by - hi[1])
+            if math.hypot(dx, dy) <= MANIP_RANGE:
+                out.append((bx, by, yaw))
+    rx, ry, _ = ctx.robot.pose()
+    out.sort(key=lambda q: math.hypot(q[0] - rx, q[1] - ry))
+    return out
+
+
+def _reach_in(ctx: ExecutionContext, r: str, target: tuple[float, float, float]) -> bool:
+    """Reach `target` inside `r`: from where the base is, else from a base pose in front of the opening."""
+    robot = ctx.robot
+    if robot.reach(target):
+        return True
+    last = robot.last_reason
+    start = robot.pose()
+    for pose in _front_poses(ctx, r, target[:2]):
+        if not _line_clear_move(ctx, *pose):
+            continue
+        if robot.reach(target):
+            return True
+        last = robot.last_reason
+        _line_clear_move(ctx, *start)
+    robot.last_reason = last
+    return False
+
+
+def _withdraw(ctx: ExecutionContext, r: str, z: float) -> bool:
+    """Pull the hand (and what it holds) straight out of `r`'s opening at height `z`, then stow."""
+    robot = ctx.robot
+    facing = _facing(ctx, r)
+    ee = robot.ee_position()
+    if facing is not None:
+        cav = _cavity_now(ctx, r)
+        assert cav is not None
+        # the hand leaves the cavity box past its front face, plus a margin (layout yaws are 0 or pi)
+        half = cav.hy if abs(facing[1]) >= abs(facing[0]) else cav.hx
+        d = half - ((ee[0] - cav.x) * facing[0] + (ee[1] - cav.y) * facing[1]) + 0.12
+        if not robot.reach((ee[0] + facing[0] * d, ee[1] + facing[1] * d, z)):
+            return False
+    return robot.stow()
+
+
+def pick_from_receptacle(ctx: ExecutionContext, agent: str, obj: str, r: str) -> SkillResult:
+    """Reach `obj` on `r`'s cavity floor (from the open front when needed), grasp it, lift it and pull it out.
+
+    `r` must be open: its door past half its open angle (`World.is_open`), or, with no
+    door, `is_open` true in the state store when it `can_be_opened`.
+    """
+    robot = ctx.robot
+    if robot.held is not None:
+        return SkillResult(False, f"hand is not empty: holding {robot.held}")
+    for name in (obj, r):
+        fail = _in_reach(ctx, name)
+        if fail is not None:
+            return fail
+    fail = _receptacle_ready(ctx, r)
+    if fail is not None:
+        return fail
+    if not inside_cavity(ctx, obj, r):
+        return SkillResult(False, f"{obj} is not in {r}")
+    lo, hi = _aabb(ctx, obj)
+    top = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.01)
+    start = robot.pose()
+    if not _reach_in(ctx, r, top):
+        return SkillResult(False, f"{obj} is out of reach of the arm in {r}: {robot.last_reason}")
+    err = robot.grasp(obj)
+    if err is not None:
+        robot.stow()
+        _line_clear_move(ctx, *start)
+        return SkillResult(False, f"cannot grasp {obj}: {err}")
+    cav = _cavity_now(ctx, r)
+    assert cav is not None
+    # under a top panel the lift only clears the floor; an open-topped container is lifted out
+    lift = min(INNER_LIFT_M, max(0.0, cav.z + cav.hz - hi[2]) / 2) if _facing(ctx, r) is not None else LIFT_M
+    z = top[2] + lift
+    if not robot.reach((top[0], top[1], z)) or not _withdraw(ctx, r, z):
+        robot.release()
+        _settle(ctx, ctx.world.bodies[obj])
+        robot.stow()
+        return SkillResult(False, f"cannot lift {obj} out of {r}: {robot.last_reason}")
+    return SkillResult(True, "")
+
+
 # ---------------------------------------------------------------------- open and close
 def _drive_door(ctx: ExecutionContext, name: str, target: float) -> SkillResult:
     """Drive the door joint with a position motor until it is within DOOR_TOL_RAD of `target`.
@@ -315,6 +496,7 @@ SKILLS: dict[str, Skill] = {
     "navigate": navigate,
     "pick_from_surface": pick_from_surface,
     "place_on_surface": place_on_surface,
+    "pick_from_receptacle": pick_from_receptacle,
     "open": open_,
     "close": close,
     "power_on": power_on,

@@ -14,7 +14,6 @@ SCENE = str(EXAMPLES / "coffee_scene.json")
 
 
 def test_sim_check_json_contract(capsys):
-    pytest.importorskip("scenes.layout")
     assert main(["sim", "check", SCENE, "--json", "--settle", "0.5"]) == 0
     out = json.loads(capsys.readouterr().out)
     for key in ("differences", "build_s", "settle_s", "extract_s", "build_report", "counts", "round_trip"):
@@ -25,7 +24,6 @@ def test_sim_check_json_contract(capsys):
 
 
 def test_sim_check_human_report(capsys):
-    pytest.importorskip("scenes.layout")
     assert main(["sim", "check", SCENE, "--settle", "0.2"]) == 0
     text = capsys.readouterr().out
     assert "Timings:" in text and "Build report (" in text and "Differences between" in text
@@ -49,3 +47,48 @@ def test_sim_help(capsys, argv):
         main(argv)
     assert exc.value.code == 0
     assert "check" in capsys.readouterr().out
+
+
+PLAN = """\
+  1. (navigate agent_0 bedroom_3 mug_12)
+  2. (pick_from_surface agent_0 mug_12 kitchen_counter_4)
+; comments and blank lines are skipped
+
+  3. (navigate agent_0 mug_12 coffee_table_9)
+  4. (place_on_surface agent_0 mug_12 coffee_table_9)
+"""
+
+
+def test_sim_run_json_contract(capsys, tmp_path):
+    plan = tmp_path / "plan.txt"
+    plan.write_text(PLAN)
+    assert main(["sim", "run", "--scene", SCENE, "--plan", str(plan), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["completed"] is True and out["executed"] == 4
+    for record in out["actions"]:
+        assert {"action", "ok", "reason", "check_ok"} <= set(record)
+        assert record["ok"] and record["check_ok"]
+    assert out["actions"][3]["action"] == "(place_on_surface agent_0 mug_12 coffee_table_9)"
+
+
+def test_sim_run_reports_a_failed_skill_and_stops(capsys, tmp_path):
+    plan = tmp_path / "plan.txt"
+    # The agent is not at the mug: picking from here fails physically (out of reach).
+    plan.write_text("(pick_from_surface agent_0 mug_12 kitchen_counter_4)\n(navigate agent_0 bedroom_3 mug_12)\n")
+    assert main(["sim", "run", "--scene", SCENE, "--plan", str(plan), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["completed"] is False and out["executed"] == 0 and len(out["actions"]) == 1
+    assert not out["actions"][0]["ok"] and "reach" in out["actions"][0]["reason"]
+
+
+def test_sim_run_injected_failure_and_bad_plans(capsys, tmp_path):
+    plan = tmp_path / "plan.txt"
+    plan.write_text(PLAN)
+    assert main(["sim", "run", "--scene", SCENE, "--plan", str(plan), "--json", "--failure-prob", "1"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["actions"][0]["reason"] == "injected failure" and not out["completed"]
+    bad = tmp_path / "bad.txt"
+    bad.write_text("(navigate agent_0 bedroom_3 mug_12)\nwalk to the kitchen please\n")
+    assert main(["sim", "run", "--scene", SCENE, "--plan", str(bad)]) == 2
+    assert "line 2" in capsys.readouterr().err
+    assert main(["sim", "run", "--scene", SCENE, "--plan", str(plan), "--failure-prob", "2"]) == 2

@@ -10,6 +10,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -180,6 +181,72 @@ def cmd_sim_check(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def read_plan(path: str) -> list:
+    """Actions, one per line, as `tgpo verify` prints them (`(navigate agent_0 a b)`, optionally numbered).
+
+    Blank lines and `;` or `#` comments are skipped; any other unreadable line is unusable input.
+    """
+    from planner.atoms import GroundAction
+
+    actions = []
+    for number, line in enumerate(_read_text(path, "plan").splitlines(), 1):
+        text = line.strip()
+        if not text or text.startswith((";", "#")):
+            continue
+        head, _, rest = text.partition(". ")
+        if head.isdigit() and rest:
+            text = rest.strip()
+        try:
+            actions.append(GroundAction.parse(text))
+        except ValueError:
+            raise UsageError(f"plan {path}, line {number}: not an action: {line.strip()[:80]!r}") from None
+    return actions
+
+
+def cmd_sim_run(args: argparse.Namespace) -> int:
+    """Execute a plan in the simulated house, checking every state transition; exit 0 whatever the outcome."""
+    import time
+
+    from scenes.reader import read_scene
+
+    if not 0.0 <= args.failure_prob <= 1.0:
+        raise UsageError(f"--failure-prob must be in [0, 1], got {args.failure_prob}")
+    try:
+        graph = read_scene(args.scene).graph
+    except SceneGraphError as e:
+        raise UsageError(f"scene {args.scene}: {e}") from None
+    plan = read_plan(args.plan)
+    from skills.executor import execute_plan
+    from skills.house import open_house
+
+    t0 = time.perf_counter()
+    with open_house(graph, settle_s=args.settle) as ctx:
+        build_s = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        report = execute_plan(ctx, plan, failure_prob=args.failure_prob, seed=args.seed)
+        run_s = time.perf_counter() - t1
+    if args.json:
+        print(json.dumps({
+            "scene": args.scene, "plan": args.plan, "actions": [asdict(r) for r in report.records],
+            "executed": report.executed, "completed": report.completed, "planned": len(plan),
+            "build_s": build_s, "run_s": run_s,
+        }, indent=2))
+        return EXIT_OK
+    for i, r in enumerate(report.records, 1):
+        status = "ok" if r.ok and r.check_ok else ("CHECK" if r.ok else "FAIL")
+        print(f"{i:3d}. [{status:>5}] {r.action}  ({r.sim_time_s:.1f} s simulated, {r.wall_s * 1000:.0f} ms)")
+        if r.reason:
+            print(f"            reason: {r.reason}")
+        if r.missing:
+            print(f"            expected but not observed: {', '.join(r.missing)}")
+        if r.unexpected:
+            print(f"            observed but not expected: {', '.join(r.unexpected)}")
+    print()
+    print(f"executed {report.executed} of {len(plan)} actions; completed: {report.completed} "
+          f"(build {build_s:.2f} s, run {run_s:.2f} s)")
+    return EXIT_OK
+
+
 # ---------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -223,6 +290,21 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--settle", type=float, default=1.0, metavar="S",
                    help="seconds of simulated time to settle before checking (default 1)")
     c.set_defaults(func=cmd_sim_check)
+    r = sim_sub.add_parser("run", help="execute a plan in the simulated house with state-transition checks",
+                           description="Build the scene in PyBullet, put the robot at the agent's location and "
+                                       "execute the plan action by action through the skills. After each "
+                                       "action the scene graph is extracted and compared with the action's "
+                                       "PDDL effects; execution stops at the first failed skill or check. "
+                                       "Exit 0 when it ran, 2 on unusable input.")
+    r.add_argument("--scene", required=True, help="scene graph JSON file")
+    r.add_argument("--plan", required=True, help="plan file: one action per line, as `tgpo verify` prints them")
+    r.add_argument("--json", action="store_true", help="print a JSON object")
+    r.add_argument("--failure-prob", type=float, default=0.0, metavar="P",
+                   help="make each action fail with probability P (seeded), to exercise recovery")
+    r.add_argument("--seed", type=int, default=0, help="seed of the failure injection (default 0)")
+    r.add_argument("--settle", type=float, default=1.0, metavar="S",
+                   help="seconds of simulated time to settle the house first (default 1)")
+    r.set_defaults(func=cmd_sim_run)
     return parser
 
 

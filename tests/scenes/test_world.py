@@ -19,6 +19,8 @@ import pytest
 from scenes.extract import diff_scene_graphs, extract_scene_graph
 from scenes.geometry import UNASSIGNED_ROOM, Box, DoorPlan, FurniturePlan, HouseLayout, ObjectPlan, RoomPlan
 from scenes.graph import Link, SceneGraph
+from scenes.layout import plan_layout
+from scenes.reader import load_scene
 from scenes.world import World, box_contains, build_world
 
 OPEN_ANGLE = -1.5
@@ -228,12 +230,9 @@ ALL_FIXTURES = tuple(f"scene_graph_{i}" for i in range(1, 21))
 
 
 def round_trip(path: Path) -> tuple[World, SceneGraph, list[str], float]:
-    layout_mod = pytest.importorskip("scenes.layout")
-    from scenes.reader import load_scene
-
     graph = load_scene(path)
     t0 = time.perf_counter()
-    world = build_world(graph, layout_mod.plan_layout(graph))
+    world = build_world(graph, plan_layout(graph))
     extracted = extract_scene_graph(world)
     return world, graph, diff_scene_graphs(graph, extracted), time.perf_counter() - t0
 

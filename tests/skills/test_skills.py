@@ -21,7 +21,7 @@ from scenes.world import World, build_world
 from skills.base import ExecutionContext, SkillResult
 from skills.check import check_transition, observe
 from skills.executor import execute_plan
-from skills.library import ARM_STANDOFF, distance_to, in_contact, run_action
+from skills.library import ARM_STANDOFF, distance_to, in_contact, inside_cavity, run_action
 from skills.robot import Robot
 
 COFFEE = Path(__file__).resolve().parents[2] / "examples" / "coffee_scene.json"
@@ -218,8 +218,8 @@ def test_power_failures(ctx: ExecutionContext) -> None:
 
 
 def test_unimplemented_action_is_reported(ctx: ExecutionContext) -> None:
-    res = act(ctx, "(pick_from_receptacle agent_0 book_16 nightstand_11)")
-    assert not res.ok and res.reason == "no skill for action pick_from_receptacle yet"
+    res = act(ctx, "(place_in_receptacle agent_0 book_16 nightstand_11)")
+    assert not res.ok and res.reason == "no skill for action place_in_receptacle yet"
 
 
 # ---------------------------------------------------------------------- check and executor
@@ -259,20 +259,64 @@ def test_execute_plan_end_to_end(ctx: ExecutionContext) -> None:
     assert ctx.robot.held is None and constraints(ctx.world) == 0
 
 
-def test_brief_plan_stops_at_the_receptacle_pick(ctx: ExecutionContext) -> None:
-    plan = ["(navigate agent_0 bedroom_3 nightstand_11)", "(open agent_0 nightstand_11)",
-            "(navigate agent_0 nightstand_11 book_16)", "(pick_from_receptacle agent_0 book_16 nightstand_11)"]
-    report = execute_plan(ctx, [GroundAction.parse(s) for s in plan])
-    assert [r.check_ok for r in report.records[:3]] == [True, True, True]
-    assert report.records[3].reason == "no skill for action pick_from_receptacle yet"
-    assert not report.completed and report.executed == 4
+BOOK_PICK = ["(navigate agent_0 bedroom_3 nightstand_11)", "(open agent_0 nightstand_11)",
+             "(navigate agent_0 nightstand_11 book_16)", "(pick_from_receptacle agent_0 book_16 nightstand_11)"]
+
+
+def test_brief_plan_picks_the_book_from_the_nightstand(ctx: ExecutionContext) -> None:
+    report = execute_plan(ctx, [GroundAction.parse(s) for s in BOOK_PICK])
+    bad = [r for r in report.records if not (r.ok and r.check_ok)]
+    assert not bad, bad
+    assert report.completed and report.executed == 4
+    assert ctx.robot.held == "book_16" and constraints(ctx.world) == 1
     assert ctx.world.is_open("nightstand_11")
+    assert not inside_cavity(ctx, "book_16", "nightstand_11")
+    assert ctx.robot.collision() is None
+
+
+def test_pick_from_the_fridge(ctx: ExecutionContext) -> None:
+    plan = ["(navigate agent_0 bedroom_3 refrigerator_5)", "(open agent_0 refrigerator_5)",
+            "(navigate agent_0 refrigerator_5 milk_carton_14)",
+            "(pick_from_receptacle agent_0 milk_carton_14 refrigerator_5)"]
+    report = execute_plan(ctx, [GroundAction.parse(s) for s in plan])
+    bad = [r for r in report.records if not (r.ok and r.check_ok)]
+    assert not bad, bad
+    assert ctx.robot.held == "milk_carton_14" and constraints(ctx.world) == 1
+    assert not inside_cavity(ctx, "milk_carton_14", "refrigerator_5")
+    assert distance_to(ctx, "refrigerator_5") <= 1.5
+
+
+def test_pick_from_a_closed_receptacle_fails_and_leaves_everything(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    go(ctx, "nightstand_11")
+    go(ctx, "book_16")
+    pose = ctx.robot.pose()
+    book = world.pose("book_16")[0]
+    res = act(ctx, "(pick_from_receptacle agent_0 book_16 nightstand_11)")
+    assert not res.ok and res.reason == "nightstand_11 is closed"
+    assert world.door_angle("nightstand_11") == pytest.approx(0.0, abs=0.03)
+    assert ctx.robot.pose() == pose and ctx.robot.held is None and constraints(world) == 0
+    assert world.pose("book_16")[0] == pytest.approx(book, abs=1e-6)
+    assert inside_cavity(ctx, "book_16", "nightstand_11") and in_contact(ctx, "book_16", "nightstand_11")
+
+
+def test_pick_from_receptacle_with_a_full_hand_or_out_of_reach_fails(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    pose = ctx.robot.pose()
+    res = act(ctx, "(pick_from_receptacle agent_0 milk_carton_14 refrigerator_5)")
+    assert not res.ok and "out of reach" in res.reason
+    assert ctx.robot.pose() == pose and constraints(world) == 0
+    assert inside_cavity(ctx, "milk_carton_14", "refrigerator_5")
+    assert execute_plan(ctx, [GroundAction.parse(s) for s in BOOK_PICK]).completed
+    res = act(ctx, "(pick_from_receptacle agent_0 book_16 nightstand_11)")
+    assert not res.ok and "hand is not empty" in res.reason
+    assert ctx.robot.held == "book_16" and constraints(world) == 1
 
 
 def test_injected_failure_stops_at_the_first_action(ctx: ExecutionContext) -> None:
     pose = ctx.robot.pose()
     report = execute_plan(ctx, [GroundAction.parse(s) for s in PLAN], failure_prob=1.0, seed=3)
-    assert report.executed == 1 and not report.completed
+    assert report.executed == 0 and len(report.records) == 1 and not report.completed
     assert report.records[0].reason == "injected failure" and not report.records[0].ok
     assert ctx.robot.pose() == pose and ctx.agent.location == "bedroom_3"
     assert math.isfinite(report.records[0].wall_s)
