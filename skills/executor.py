@@ -15,7 +15,7 @@ from planner.atoms import GroundAction
 from planner.simulator import Simulator
 from skills.base import ExecutionContext
 from skills.check import check_transition, observe
-from skills.library import run_action
+from skills.dispatch import run_action
 
 
 @dataclass

@@ -13,6 +13,7 @@ from scenes.graph import SceneGraph
 from scenes.layout import plan_layout, spawn_point
 from scenes.world import build_world
 from skills.base import ExecutionContext
+from skills.household import ensure_person_body
 from skills.robot import Robot
 
 
@@ -27,6 +28,9 @@ def open_house(graph: SceneGraph, *, settle_s: float = 1.0, seed: int = 0) -> It
             raise ValueError("the scene has no agent")
         x, y = spawn_point(layout, graph, agent)
         robot = Robot.spawn(world, x, y)
-        yield ExecutionContext(world, robot, agent)
+        ctx = ExecutionContext(world, robot, agent)
+        for person in world.persons:  # a body from the start, so navigation plans around it
+            ensure_person_body(ctx, person.name)
+        yield ctx
     finally:
         world.close()

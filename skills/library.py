@@ -29,21 +29,28 @@ from scenes.geometry import Box
 from scenes.world import DOOR_HOLD_TORQUE, TIME_STEP, box_contains
 from skills import navigation
 from skills.base import ExecutionContext, SkillResult
-from skills.robot import body_aabb
+from skills.robot import ARM_MOUNT_X, BASE_HEIGHT, SHOULDER_Z, body_aabb
 
 if TYPE_CHECKING:
-    from planner.atoms import GroundAction
+    pass
 
 MANIP_RANGE = 1.5
 #: Navigation first tries to stop this close to a manipulation target, so the arm (about
 #: 1 m from the shoulder) can reach it; the 1.5 m of the paper is the fallback.
 ARM_STANDOFF = 0.8
+#: Tried before ARM_STANDOFF for a target without a door (a surface, an object): the goal
+#: region is "any cell within the stop distance of the footprint", and A* ends at the first
+#: such cell, often diagonal to a corner, from where little of a table lies in the arm's
+#: reach (about 0.85 m for the Panda). A door-less target gets no swing to keep clear of.
+CLOSE_STANDOFF = 0.55
 LIFT_M = 0.12
 #: Lift inside a furniture cavity before withdrawing through its front (the hand is under the top panel).
 INNER_LIFT_M = 0.01
 #: Gap between a placed object's bottom and the surface when it is released.
 PLACE_DROP_M = 0.01
 SPOT_STEP_M = 0.05
+#: A held object tilted more than this from its planned upright pose is turned upright to be placed.
+UPRIGHT_TOL_DEG = 10.0
 SPOT_CLEARANCE_M = 0.01
 SETTLE_MAX_S = 2.0
 REST_SPEED = 0.01
@@ -114,9 +121,14 @@ def navigate(ctx: ExecutionContext, agent: str, source: str, target: str) -> Ski
         return SkillResult(False, f"{agent} is at {ctx.agent.location}, not {source}")
     res = None
     if target in ctx.world.bodies:
-        res = navigation.navigate(ctx.world, ctx.robot, target, stop_within=ARM_STANDOFF)
-        if not res.ok and res.poses:   # it moved and then failed: report that, do not retry from elsewhere
-            return SkillResult(False, res.reason, res.sim_time_s, res.steps)
+        world = ctx.world
+        doorless = target not in world.doors and world.states.get(target, {}).get("can_be_opened") is not True
+        for stop in (CLOSE_STANDOFF, ARM_STANDOFF) if doorless else (ARM_STANDOFF,):
+            res = navigation.navigate(world, ctx.robot, target, stop_within=stop)
+            if res.ok:
+                break
+            if res.poses:   # it moved and then failed: report that, do not retry from elsewhere
+                return SkillResult(False, res.reason, res.sim_time_s, res.steps)
     if res is None or not res.ok:
         res = navigation.navigate(ctx.world, ctx.robot, target)
     return SkillResult(res.ok, res.reason, res.sim_time_s, res.steps)
@@ -147,15 +159,19 @@ def pick_from_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str)
     return SkillResult(True, "")
 
 
-def free_spots(ctx: ExecutionContext, obj: str, surface: str) -> list[tuple[float, float]]:
+def free_spots(ctx: ExecutionContext, obj: str, surface: str,
+               half: tuple[float, float] | None = None) -> list[tuple[float, float]]:
     """Points on `surface`'s top where `obj`'s footprint overlaps no other object's AABB, nearest the robot first.
 
     The top face is the surface's planned body top (furniture) or its AABB top (an object
-    used as a surface); the footprint is the held object's current AABB size.
+    used as a surface); the footprint is the held object's current AABB size, or the half
+    extents `half` (x, y) when given (the object as it will stand, see `_upright_half`).
     """
     world = ctx.world
-    lo, hi = _aabb(ctx, obj)
-    hx, hy = (hi[0] - lo[0]) / 2 + SPOT_CLEARANCE_M, (hi[1] - lo[1]) / 2 + SPOT_CLEARANCE_M
+    if half is None:
+        lo, hi = _aabb(ctx, obj)
+        half = ((hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2)
+    hx, hy = half[0] + SPOT_CLEARANCE_M, half[1] + SPOT_CLEARANCE_M
     slo, shi = _aabb(ctx, surface)
     top = surface_top(ctx, surface)
     others = []
@@ -185,14 +201,96 @@ def surface_top(ctx: ExecutionContext, surface: str) -> float:
     return _aabb(ctx, surface)[1][2]
 
 
+def _upright_half(ctx: ExecutionContext, obj: str, yaw: float) -> tuple[float, float]:
+    """Half extents (x, y) of `obj`'s footprint standing upright with its local x axis at world heading `yaw`."""
+    b = ctx.world.layout.objects[obj].body
+    c, s = abs(math.cos(yaw)), abs(math.sin(yaw))
+    return b.hx * c + b.hy * s, b.hx * s + b.hy * c
+
+
+def _held_yaw(ctx: ExecutionContext, obj: str) -> float:
+    """World heading of `obj`'s local x axis, projected on the floor."""
+    _, orn = p.getBasePositionAndOrientation(ctx.world.bodies[obj], physicsClientId=ctx.world.client)
+    m = p.getMatrixFromQuaternion(orn)
+    return math.atan2(m[3], m[0])
+
+
+def _reach_pose(ctx: ExecutionContext, target: tuple[float, float, float],
+                orn: tuple[float, float, float, float], tolerance: float = 0.01) -> bool:
+    """Like `Robot.reach`, but with the hand in orientation `orn` (no free-orientation fallback)."""
+    robot = ctx.robot
+    start = robot.joints()
+    q = robot._ik(target, orn)
+    robot._move_joints(q)
+    _, ee_orn = robot._ee_pose()
+    twist = 2 * math.acos(min(1.0, abs(sum(a * b for a, b in zip(ee_orn, orn, strict=True)))))
+    if math.dist(robot.ee_position(), target) <= tolerance and twist < math.radians(3):
+        reason = robot.collision()
+        if reason is None:
+            robot.last_reason = ""
+            return True
+        robot.last_reason = f"reaching {target}: {reason}"
+    else:
+        robot.last_reason = f"target {target} out of reach with the object upright"
+    robot._set_joints(start)
+    robot._hold_joints()
+    return False
+
+
+def _place_upright(ctx: ExecutionContext, obj: str, surface: str, top: float) -> bool | None:
+    """Bring the held `obj` upright (its planned orientation, any yaw) just above a free spot of `surface`.
+
+    The hand orientation follows from the grasp: a hand that grasped at a tilt (inside a
+    cavity) must be tilted back, else the object lands on its edge. None when no spot is
+    free at any tried yaw, else whether one was reached.
+    """
+    robot = ctx.robot
+    offset = robot._grasp_offset
+    plan = ctx.world.layout.objects.get(obj)
+    if offset is None or plan is None:
+        return False
+    inv_pos, inv_orn = p.invertTransform(*offset)
+    x, y, yaw = robot.pose()
+    shoulder = (x + ARM_MOUNT_X * math.cos(yaw), y + ARM_MOUNT_X * math.sin(yaw), BASE_HEIGHT + SHOULDER_Z)
+    z = top + plan.body.hz + PLACE_DROP_M
+    heading = _held_yaw(ctx, obj)
+    any_free = False
+    tried = 0
+    for turn in (0.0, math.pi / 2, -math.pi / 2, math.pi):
+        psi = heading + turn
+        spots = free_spots(ctx, obj, surface, _upright_half(ctx, obj, psi))
+        any_free = any_free or bool(spots)
+        obj_orn = p.getQuaternionFromEuler((0.0, 0.0, psi))
+        for sx, sy in spots[:6]:
+            ee_pos, ee_orn = p.multiplyTransforms((sx, sy, z), obj_orn, inv_pos, inv_orn)
+            if math.dist(shoulder, ee_pos) > 0.9:
+                continue
+            tried += 1
+            if _reach_pose(ctx, tuple(ee_pos), tuple(ee_orn)):
+                return True
+            if tried >= 12:
+                return False
+    return None if not any_free else False
+
+
 def place_on_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str) -> SkillResult:
-    """Lower the held `obj` onto a free spot of `surface`, release it, let it settle, verify the contact."""
+    """Lower the held `obj` onto a free spot of `surface`, release it, let it settle, verify the contact.
+
+    An object hanging tilted in the hand (grasped at a tilt inside a cavity) is brought
+    upright first (`_place_upright`); otherwise, or when no upright pose is reachable, it is
+    lowered as it hangs.
+    """
     robot, world = ctx.robot, ctx.world
     if robot.held != obj:
         return SkillResult(False, f"not holding {obj} (holding {robot.held})")
     fail = _in_reach(ctx, surface)
     if fail is not None:
         return fail
+    top = surface_top(ctx, surface)
+    _, orn = p.getBasePositionAndOrientation(world.bodies[obj], physicsClientId=world.client)
+    tilt = math.degrees(math.acos(max(-1.0, min(1.0, p.getMatrixFromQuaternion(orn)[8]))))
+    if tilt > UPRIGHT_TOL_DEG and _place_upright(ctx, obj, surface, top):
+        return _release_and_settle(ctx, obj, surface)
     spots = free_spots(ctx, obj, surface)
     if not spots:
         return SkillResult(False, f"no free spot on {surface}")
@@ -200,7 +298,6 @@ def place_on_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str) 
     ee = robot.ee_position()
     off_x, off_y = ee[0] - (lo[0] + hi[0]) / 2, ee[1] - (lo[1] + hi[1]) / 2
     drop = ee[2] - lo[2]
-    top = surface_top(ctx, surface)
     last = ""
     for x, y in spots:
         if robot.reach((x + off_x, y + off_y, top + drop + PLACE_DROP_M)):
@@ -208,8 +305,16 @@ def place_on_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str) 
         last = robot.last_reason
     else:
         return SkillResult(False, f"no free spot on {surface} within reach of the arm ({len(spots)} free): {last}")
+    return _release_and_settle(ctx, obj, surface)
+
+
+def _release_and_settle(ctx: ExecutionContext, obj: str, surface: str) -> SkillResult:
+    """Open the hand over `surface`, let `obj` settle, stow, and verify it rests on `surface`."""
+    robot, world = ctx.robot, ctx.world
     robot.release()
     body = world.bodies[obj]
+    # a body carried by resets may have been put to sleep by Bullet: wake it, or it hangs in the air
+    p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_WAKE_UP, physicsClientId=world.client)
     steps = _settle(ctx, body)
     robot.stow()
     steps += _settle(ctx, body)
@@ -503,27 +608,6 @@ SKILLS: dict[str, Skill] = {
     "power_off": power_off,
 }
 
-_ARITY = {"navigate": 3}
-
-
-def run_action(ctx: ExecutionContext, action: GroundAction) -> SkillResult:
-    """Run the skill of `action` and, on success, bring the agent record in step (location, holding)."""
-    skill = SKILLS.get(action.name)
-    if skill is None:
-        return SkillResult(False, f"no skill for action {action.name} yet")
-    arity = _ARITY.get(action.name, 2 if action.name in ("open", "close", "power_on", "power_off") else 3)
-    if len(action.args) != arity:
-        return SkillResult(False, f"{action.name} takes {arity} arguments, got {len(action.args)}")
-    if action.args[0] != ctx.agent_name:
-        return SkillResult(False, f"this robot acts for {ctx.agent_name}, not {action.args[0]}")
-    result = skill(ctx, *action.args)
-    if result.ok:
-        ctx.sync(action)
-    else:
-        ctx.sync(None)      # a failed skill may still have changed the hand (never the location)
-    return result
-
-
 __all__ = ["ARM_STANDOFF", "MANIP_RANGE", "SKILLS", "close", "distance_to", "free_spots", "in_contact",
-           "navigate", "open_", "pick_from_surface", "place_on_surface", "power_off", "power_on", "run_action",
+           "navigate", "open_", "pick_from_surface", "place_on_surface", "power_off", "power_on",
            "surface_top"]

@@ -23,8 +23,9 @@ from scenes.reader import load_scene
 from scenes.world import build_world
 from skills.base import ExecutionContext, SkillResult
 from skills.check import check_transition, observe
-from skills.household import HOUSEHOLD_SKILLS, PERSON_RADIUS, ensure_person_body, person_grasp
-from skills.library import in_contact, run_action
+from skills.dispatch import run_action
+from skills.household import PERSON_RADIUS, ensure_person_body, person_grasp
+from skills.library import in_contact
 from skills.robot import Robot, static_bodies
 
 COFFEE = Path(__file__).resolve().parents[2] / "examples" / "coffee_scene.json"
@@ -39,14 +40,8 @@ def ctx() -> Iterator[ExecutionContext]:
 
 
 def act(ctx: ExecutionContext, text: str) -> SkillResult:
-    """Run a household skill like run_action does (agent record synced), or a library action."""
-    action = GroundAction.parse(text)
-    skill = HOUSEHOLD_SKILLS.get(action.name)
-    if skill is None:
-        return run_action(ctx, action)
-    result = skill(ctx, *action.args)
-    ctx.sync(action if result.ok else None)
-    return result
+    """Run an action through the dispatcher (agent record synced), as the executor does."""
+    return run_action(ctx, GroundAction.parse(text))
 
 
 def checked(ctx: ExecutionContext, text: str) -> SkillResult:

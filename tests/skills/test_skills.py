@@ -20,8 +20,9 @@ from scenes.reader import load_scene
 from scenes.world import World, build_world
 from skills.base import ExecutionContext, SkillResult
 from skills.check import check_transition, observe
+from skills.dispatch import run_action
 from skills.executor import execute_plan
-from skills.library import ARM_STANDOFF, distance_to, in_contact, inside_cavity, run_action
+from skills.library import ARM_STANDOFF, distance_to, in_contact, inside_cavity
 from skills.robot import Robot
 
 COFFEE = Path(__file__).resolve().parents[2] / "examples" / "coffee_scene.json"
@@ -219,7 +220,7 @@ def test_power_failures(ctx: ExecutionContext) -> None:
 
 def test_unimplemented_action_is_reported(ctx: ExecutionContext) -> None:
     res = act(ctx, "(place_in_receptacle agent_0 book_16 nightstand_11)")
-    assert not res.ok and res.reason == "no skill for action place_in_receptacle yet"
+    assert not res.ok and res.reason == "no skill for action place_in_receptacle"
 
 
 # ---------------------------------------------------------------------- check and executor
@@ -261,16 +262,27 @@ def test_execute_plan_end_to_end(ctx: ExecutionContext) -> None:
 
 BOOK_PICK = ["(navigate agent_0 bedroom_3 nightstand_11)", "(open agent_0 nightstand_11)",
              "(navigate agent_0 nightstand_11 book_16)", "(pick_from_receptacle agent_0 book_16 nightstand_11)"]
+BOOK_PLAN = [*BOOK_PICK, "(navigate agent_0 book_16 coffee_table_9)",
+             "(place_on_surface agent_0 book_16 coffee_table_9)"]
 
 
-def test_brief_plan_picks_the_book_from_the_nightstand(ctx: ExecutionContext) -> None:
-    report = execute_plan(ctx, [GroundAction.parse(s) for s in BOOK_PICK])
+def test_brief_plan_moves_the_book_to_the_coffee_table(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    report = execute_plan(ctx, [GroundAction.parse(s) for s in BOOK_PLAN])
     bad = [r for r in report.records if not (r.ok and r.check_ok)]
     assert not bad, bad
-    assert report.completed and report.executed == 4
-    assert ctx.robot.held == "book_16" and constraints(ctx.world) == 1
-    assert ctx.world.is_open("nightstand_11")
+    assert report.completed and report.executed == 6
+    assert ctx.robot.held is None and constraints(world) == 0
+    assert world.is_open("nightstand_11")
     assert not inside_cavity(ctx, "book_16", "nightstand_11")
+    assert in_contact(ctx, "book_16", "coffee_table_9")
+    assert distance_to(ctx, "coffee_table_9") <= ARM_STANDOFF + 1e-6
+    _, orn = p.getBasePositionAndOrientation(world.bodies["book_16"], physicsClientId=world.client)
+    up = p.getMatrixFromQuaternion(orn)[8]          # z component of the book's local z axis
+    assert math.degrees(math.acos(min(1.0, up))) < 10.0
+    lo, _ = p.getAABB(world.bodies["book_16"], physicsClientId=world.client)
+    assert lo[2] == pytest.approx(world.layout.furniture["coffee_table_9"].support_z, abs=0.02)
+    assert ("item_on_surface", "book_16", "coffee_table_9") in observe(ctx).atoms
     assert ctx.robot.collision() is None
 
 
