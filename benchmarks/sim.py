@@ -1,10 +1,13 @@
-"""Benchmark: building, settling and extracting the PyBullet household against scene size.
+"""Benchmark: the PyBullet household — build and extraction against scene size, A*, skills.
 
-For every fixture scene (../shared/fixtures/tgpo-demo/scenes, skipped when absent) and the
-shipped example: layout, build, settle (1 s of simulated time) and extract times, the
-number of nodes and bodies, and whether the round trip is exact. Each scene is measured
-`--repeats` times and the median is reported. The issue's target: a 220-object scene
-builds and extracts in at most 10 s on 2 cores; the last column is the ratio to it.
+1. For every fixture scene (../shared/fixtures/tgpo-demo/scenes, skipped when absent) and
+   the shipped example: layout, build, settle (1 s of simulated time) and extract times,
+   the number of nodes and bodies, and whether the round trip is exact (median of
+   `--repeats` runs). Target: a 220-object scene builds and extracts in at most 10 s.
+2. A* on the largest scene: occupancy-grid build and path planning from the agent's
+   spawn point to every piece of furniture.
+3. The 20-action plan benchmarks/plans/coffee_20_actions.txt executed in the example
+   house with transition checks: wall time per skill and in all. Target: at most 30 s.
 
     python benchmarks/sim.py [--repeats 3] [--json benchmarks/results/sim.json]
 """
@@ -22,14 +25,20 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from planner.atoms import GroundAction
 from scenes.extract import diff_scene_graphs, extract_scene_graph
-from scenes.layout import plan_layout
+from scenes.layout import plan_layout, spawn_point
 from scenes.reader import load_scene
 from scenes.world import build_world
+from skills.executor import execute_plan
+from skills.house import open_house
+from skills.navigation import OccupancyGrid, plan_path
 
 REPO = Path(__file__).resolve().parents[1]
 FIXTURES = REPO.parent / "shared" / "fixtures" / "tgpo-demo" / "scenes"
 TARGET_S = 10.0
+PLAN_TARGET_S = 30.0
+PLAN = REPO / "benchmarks" / "plans" / "coffee_20_actions.txt"
 
 
 def measure(path: Path) -> dict:
@@ -47,6 +56,44 @@ def measure(path: Path) -> dict:
             "layout_s": layout_s, "build_s": world.timings.build_s, "settle_s": world.timings.settle_s,
             "extract_s": extract_s, "exact": not diff_scene_graphs(graph, extracted),
         }
+
+
+def astar_timings(path: Path) -> dict:
+    """Grid build and A* from the agent's spawn point to every piece of furniture of one scene."""
+    graph = load_scene(path)
+    layout = plan_layout(graph)
+    with build_world(graph, layout, settle_s=0.0) as world:
+        start = time.perf_counter()
+        grid = OccupancyGrid.from_world(world)
+        grid_s = time.perf_counter() - start
+        origin = spawn_point(layout, graph, graph.agents[0].name)
+        times, found = [], 0
+        for plan in layout.furniture.values():
+            room = next((r for r in layout.rooms if r.name == plan.room), None)
+            start = time.perf_counter()
+            found += plan_path(grid, origin, plan.body, region=room) is not None
+            times.append(time.perf_counter() - start)
+    return {"scene": path.stem, "grid_s": grid_s, "astar_median_s": statistics.median(times),
+            "astar_max_s": max(times), "targets": len(times), "paths_found": found}
+
+
+def plan_timings(repeats: int) -> dict:
+    """Execute the 20-action plan in the example house; median wall time per skill and in all."""
+    from tgpo_embodied.cli import read_plan
+
+    actions: list[GroundAction] = read_plan(str(PLAN))
+    per_skill: dict[str, list[float]] = {}
+    totals, completed = [], True
+    for _ in range(repeats):
+        with open_house(load_scene(REPO / "examples" / "coffee_scene.json")) as ctx:
+            start = time.perf_counter()
+            report = execute_plan(ctx, actions)
+            totals.append(time.perf_counter() - start)
+        completed &= report.completed
+        for record in report.records:
+            per_skill.setdefault(GroundAction.parse(record.action).name, []).append(record.wall_s)
+    return {"actions": len(actions), "completed": completed, "total_s": statistics.median(totals),
+            "per_skill_s": {k: statistics.median(v) for k, v in sorted(per_skill.items())}}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -82,13 +129,29 @@ def main(argv: list[str] | None = None) -> int:
           f"= {largest['total_s'] / TARGET_S:.2f} of the {TARGET_S:.0f} s target; "
           f"exact round trips: {sum(r['exact'] for r in rows)}/{len(rows)}")
 
+    largest_path = REPO / "examples" / "coffee_scene.json" if largest["scene"] == "coffee_scene" \
+        else FIXTURES / f"{largest['scene']}.json"
+    astar = astar_timings(largest_path)
+    print(f"\nA* on {astar['scene']}: grid {astar['grid_s'] * 1e3:.1f} ms; to {astar['targets']} furniture "
+          f"pieces: median {astar['astar_median_s'] * 1e3:.1f} ms, max {astar['astar_max_s'] * 1e3:.1f} ms, "
+          f"{astar['paths_found']}/{astar['targets']} paths found")
+
+    plan = plan_timings(args.repeats)
+    print(f"\n{plan['actions']}-action plan in the example house (median of {args.repeats}): "
+          f"{plan['total_s']:.2f} s = {plan['total_s'] / PLAN_TARGET_S:.3f} of the {PLAN_TARGET_S:.0f} s target; "
+          f"completed: {plan['completed']}")
+    print(f"{'skill':<24}{'median wall':>12}")
+    for name, seconds in plan["per_skill_s"].items():
+        print(f"{name:<24}{seconds * 1e3:>9.1f} ms")
+
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.NamedTemporaryFile("w", dir=out.parent, delete=False, suffix=".tmp") as f:
-        json.dump({"rows": rows, "target_s": TARGET_S, "cpus": os.cpu_count()}, f, indent=2)
+        json.dump({"rows": rows, "target_s": TARGET_S, "astar": astar, "plan": plan, "cpus": os.cpu_count()},
+                  f, indent=2)
     os.replace(f.name, out)
     print(f"wrote {out}")
-    return 0 if all(r["exact"] for r in rows) else 1
+    return 0 if all(r["exact"] for r in rows) and plan["completed"] else 1
 
 
 if __name__ == "__main__":
