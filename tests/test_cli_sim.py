@@ -92,3 +92,11 @@ def test_sim_run_injected_failure_and_bad_plans(capsys, tmp_path):
     assert main(["sim", "run", "--scene", SCENE, "--plan", str(bad)]) == 2
     assert "line 2" in capsys.readouterr().err
     assert main(["sim", "run", "--scene", SCENE, "--plan", str(plan), "--failure-prob", "2"]) == 2
+
+
+def test_sim_run_twenty_action_plan_completes(capsys):
+    plan = Path(__file__).resolve().parents[1] / "benchmarks" / "plans" / "coffee_20_actions.txt"
+    assert main(["sim", "run", "--scene", SCENE, "--plan", str(plan), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["completed"] and out["executed"] == out["planned"] == 20
+    assert all(r["check_ok"] for r in out["actions"])
