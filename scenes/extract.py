@@ -11,6 +11,10 @@ from the simulation, not from the layout's intentions:
 * `is_open` of articulated furniture is the door joint angle (past half the open angle);
 * every other state comes from the world's state store, and the actors from its records.
 
+`next_to` has no place in a scene graph: it is an intention, recorded by the skill that
+placed the object (`World.next_to`); `extract_next_to` keeps of that record what physics
+still shows (both on or in the same support, close together, neither held).
+
 `diff_scene_graphs` says, for people, how two graphs differ in links, states and actors.
 """
 
@@ -31,6 +35,10 @@ SUPPORT_NORMAL_Z = 0.5
 TOUCH_M = 0.005
 #: Centre-in-cavity tolerance, so an object resting on a cavity's floor counts as inside.
 CAVITY_MARGIN_M = 0.005
+#: Two objects on (or in) the same support are next to each other when their AABB footprints are this close.
+NEXT_TO_M = 0.3
+
+Vec3 = tuple[float, float, float]
 
 
 def extract_scene_graph(world: World) -> SceneGraph:
@@ -62,6 +70,40 @@ def extract_scene_graph(world: World) -> SceneGraph:
         extra=copy.deepcopy(original.extra),
         key_order=original.key_order,
     )
+
+
+def footprint_gap(a: tuple[Vec3, Vec3], b: tuple[Vec3, Vec3]) -> float:
+    """Horizontal distance between two AABBs' (x, y) footprints; 0 when they overlap."""
+    dx = max(a[0][0] - b[1][0], 0.0, b[0][0] - a[1][0])
+    dy = max(a[0][1] - b[1][1], 0.0, b[0][1] - a[1][1])
+    return math.hypot(dx, dy)
+
+
+def extract_next_to(world: World, graph: SceneGraph | None = None) -> set[tuple[str, str, str]]:
+    """The recorded `World.next_to` relations (o, ref, s) that physics still shows; the others are forgotten.
+
+    Still true means: o and ref both have s as their extracted parent with the same link
+    kind (on/in), neither is held, and their AABB footprints are at most NEXT_TO_M apart.
+    `graph` is the extracted graph of the world as it is now, when the caller has it.
+    """
+    if not world.next_to:
+        return set()
+    graph = graph if graph is not None else extract_scene_graph(world)
+    parent = {link.child: (link.parent, link.kind) for link in graph.links}
+    held = {a.holding for a in (*world.agents, *world.persons) if a.holding}
+    cid = world.client
+    true = set()
+    for o, ref, s in world.next_to:
+        po, pr = parent.get(o), parent.get(ref)
+        if (po is None or po != pr or po[0] != s or o in held or ref in held
+                or o not in world.bodies or ref not in world.bodies):
+            continue
+        gap = footprint_gap(p.getAABB(world.bodies[o], physicsClientId=cid),
+                            p.getAABB(world.bodies[ref], physicsClientId=cid))
+        if gap <= NEXT_TO_M:
+            true.add((o, ref, s))
+    world.next_to &= true
+    return true
 
 
 def _entity(world: World, entity: Entity) -> Entity:

@@ -156,6 +156,9 @@ class World:
     states: dict[str, dict[str, bool]] = field(default_factory=dict)
     agents: list[Actor] = field(default_factory=list)
     persons: list[Actor] = field(default_factory=list)
+    #: Intended (object, reference, support) next_to relations, written by the place_next_to
+    #: skills; `scenes.extract.extract_next_to` reports those still physically true.
+    next_to: set[tuple[str, str, str]] = field(default_factory=set)
     build_report: list[str] = field(default_factory=list)   # the layout's report, then settle_report
     settle_report: list[str] = field(default_factory=list)  # what the settle check found (moved/penetration/floating)
     timings: Timings = field(default_factory=Timings)

@@ -14,7 +14,7 @@ from planner.atoms import GroundAction, SymbolicState, format_atom
 from planner.domain import load_domain
 from planner.simulator import ActionNotApplicable, Simulator
 from planner.state import state_from_scene
-from scenes.extract import extract_scene_graph
+from scenes.extract import extract_next_to, extract_scene_graph
 from skills.base import ExecutionContext
 
 
@@ -48,10 +48,15 @@ def observe(ctx: ExecutionContext) -> SymbolicState:
 
     The extractor takes actors from `World.agents` and leaves out the support links of any
     object an actor holds, so a held object yields `(holding agent obj)` and no `on`/`in`
-    atom; syncing the record from the robot first keeps that true to the hand.
+    atom; syncing the record from the robot first keeps that true to the hand. The
+    `(next_to o ref s)` atoms are the world's recorded relations that still hold
+    (`scenes.extract.extract_next_to`).
     """
     ctx.sync(None)
-    return state_from_scene(extract_scene_graph(ctx.world), load_domain())
+    graph = extract_scene_graph(ctx.world)
+    state = state_from_scene(graph, load_domain())
+    next_to = {("next_to", o, ref, s) for o, ref, s in extract_next_to(ctx.world, graph)}
+    return state.with_atoms(state.atoms | next_to) if next_to else state
 
 
 __all__ = ["TransitionCheck", "check_transition", "observe"]

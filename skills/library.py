@@ -6,13 +6,15 @@ the action *physically* happen or say honestly why it cannot (out of reach, a cl
 door, a full hand, no free spot). Every manipulation requires the base within
 `MANIP_RANGE` (1.5 m, the paper's navigation stop distance) of the target's AABB.
 
-Implemented: navigate, pick_from_surface, place_on_surface, pick_from_receptacle, open,
-close, power_on, power_off. Cavity floors stand on a 0.30 m plinth (scenes/layout.py), so
+Implemented: navigate, pick_from_surface, place_on_surface, place_next_to_surface,
+pick_from_receptacle, open, close, power_on, power_off. Cavity floors stand on a 0.30 m plinth (scenes/layout.py), so
 the arm reaches into them. A receptacle must be open: a door past half its open angle
 (`World.is_open`), or, with no door, `is_open` in the state store. The hand reaches in
 top-down, from the base's pose or from a collision-checked pose in front of the opening,
 grasps, lifts 1 cm off the floor and withdraws through the open front. Not implemented
-yet: place_in_receptacle, place_next_to_*.
+yet: place_in_receptacle, place_next_to_inside. place_next_to_surface places like
+place_on_surface, on a free spot within NEXT_TO_M of the reference, and records the
+relation in `World.next_to` (the extractor keeps it while it is physically true).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pybullet as p
 
-from scenes.extract import CAVITY_MARGIN_M, extract_scene_graph
+from scenes.extract import CAVITY_MARGIN_M, NEXT_TO_M, extract_scene_graph, footprint_gap
 from scenes.geometry import Box
 from scenes.world import DOOR_HOLD_TORQUE, TIME_STEP, box_contains
 from skills import navigation
@@ -160,12 +162,14 @@ def pick_from_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str)
 
 
 def free_spots(ctx: ExecutionContext, obj: str, surface: str,
-               half: tuple[float, float] | None = None) -> list[tuple[float, float]]:
+               half: tuple[float, float] | None = None, near: str | None = None) -> list[tuple[float, float]]:
     """Points on `surface`'s top where `obj`'s footprint overlaps no other object's AABB, nearest the robot first.
 
     The top face is the surface's planned body top (furniture) or its AABB top (an object
     used as a surface); the footprint is the held object's current AABB size, or the half
     extents `half` (x, y) when given (the object as it will stand, see `_upright_half`).
+    With `near`, only spots whose footprint is within NEXT_TO_M of `near`'s AABB footprint
+    are kept, nearest to `near` first (in SPOT_STEP_M bands, each nearest the robot first).
     """
     world = ctx.world
     if half is None:
@@ -190,6 +194,17 @@ def free_spots(ctx: ExecutionContext, obj: str, surface: str,
                 spots.append((float(x), float(y)))
     rx, ry, _ = ctx.robot.pose()
     spots.sort(key=lambda s: math.hypot(s[0] - rx, s[1] - ry))
+    if near is not None:
+        ref = _aabb(ctx, near)
+        fx, fy = half
+
+        def gap(s: tuple[float, float]) -> float:
+            return footprint_gap(((s[0] - fx, s[1] - fy, 0.0), (s[0] + fx, s[1] + fy, 0.0)), ref)
+
+        # nearest `near` first at the grid's resolution; within a band the robot's order stays (the sort is
+        # stable), so the spots on the robot's side of `near` come before those behind it
+        gaps = {s: gap(s) for s in spots}
+        spots = sorted((s for s in spots if gaps[s] <= NEXT_TO_M), key=lambda s: math.ceil(gaps[s] / SPOT_STEP_M))
     return spots
 
 
@@ -237,8 +252,11 @@ def _reach_pose(ctx: ExecutionContext, target: tuple[float, float, float],
     return False
 
 
-def _place_upright(ctx: ExecutionContext, obj: str, surface: str, top: float) -> bool | None:
+def _place_upright(ctx: ExecutionContext, obj: str, surface: str, top: float,
+                   near: str | None = None) -> bool | None:
     """Bring the held `obj` upright (its planned orientation, any yaw) just above a free spot of `surface`.
+
+    With `near`, only the free spots next to it count (see `free_spots`).
 
     The hand orientation follows from the grasp: a hand that grasped at a tilt (inside a
     cavity) must be tilted back, else the object lands on its edge. None when no spot is
@@ -258,7 +276,7 @@ def _place_upright(ctx: ExecutionContext, obj: str, surface: str, top: float) ->
     tried = 0
     for turn in (0.0, math.pi / 2, -math.pi / 2, math.pi):
         psi = heading + turn
-        spots = free_spots(ctx, obj, surface, _upright_half(ctx, obj, psi))
+        spots = free_spots(ctx, obj, surface, _upright_half(ctx, obj, psi), near)
         any_free = any_free or bool(spots)
         obj_orn = p.getQuaternionFromEuler((0.0, 0.0, psi))
         for sx, sy in spots[:6]:
@@ -280,20 +298,55 @@ def place_on_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str) 
     upright first (`_place_upright`); otherwise, or when no upright pose is reachable, it is
     lowered as it hangs.
     """
-    robot, world = ctx.robot, ctx.world
-    if robot.held != obj:
-        return SkillResult(False, f"not holding {obj} (holding {robot.held})")
+    if ctx.robot.held != obj:
+        return SkillResult(False, f"not holding {obj} (holding {ctx.robot.held})")
     fail = _in_reach(ctx, surface)
     if fail is not None:
         return fail
+    return _place(ctx, obj, surface)
+
+
+def place_next_to_surface(ctx: ExecutionContext, agent: str, obj: str, ref: str, surface: str) -> SkillResult:
+    """Place the held `obj` on `surface` like `place_on_surface`, on a free spot within NEXT_TO_M of `ref`.
+
+    `ref` must be on `surface` as the extractor sees it now; the spots nearest `ref` are
+    tried first. On success `(obj, ref, surface)` is recorded in `World.next_to`; an object
+    that came to rest farther than NEXT_TO_M from `ref` fails (it stays on `surface`).
+    """
+    world = ctx.world
+    if ctx.robot.held != obj:
+        return SkillResult(False, f"not holding {obj} (holding {ctx.robot.held})")
+    fail = _in_reach(ctx, surface)
+    if fail is not None:
+        return fail
+    if not any(lk.parent == surface and lk.child == ref and lk.kind == "on" for lk in extract_scene_graph(world).links):
+        return SkillResult(False, f"{ref} is not on {surface}")
+    fail = _in_reach(ctx, ref)
+    if fail is not None:
+        return fail
+    res = _place(ctx, obj, surface, near=ref)
+    if not res.ok:
+        return res
+    gap = footprint_gap(_aabb(ctx, obj), _aabb(ctx, ref))
+    if gap > NEXT_TO_M:
+        return SkillResult(False, f"{obj} came to rest {gap:.2f} m from {ref} (next to needs <= {NEXT_TO_M} m)",
+                           res.sim_time_s, res.steps)
+    world.next_to.add((obj, ref, surface))
+    return res
+
+
+def _place(ctx: ExecutionContext, obj: str, surface: str, near: str | None = None) -> SkillResult:
+    """The placing shared by place_on_surface and place_next_to_surface (spots next to `near` when given)."""
+    robot, world = ctx.robot, ctx.world
+    where = f"next to {near} on {surface}" if near is not None else f"on {surface}"
     top = surface_top(ctx, surface)
     _, orn = p.getBasePositionAndOrientation(world.bodies[obj], physicsClientId=world.client)
     tilt = math.degrees(math.acos(max(-1.0, min(1.0, p.getMatrixFromQuaternion(orn)[8]))))
-    if tilt > UPRIGHT_TOL_DEG and _place_upright(ctx, obj, surface, top):
+    if tilt > UPRIGHT_TOL_DEG and _place_upright(ctx, obj, surface, top, near):
         return _release_and_settle(ctx, obj, surface)
-    spots = free_spots(ctx, obj, surface)
+    spots = free_spots(ctx, obj, surface, near=near)
     if not spots:
-        return SkillResult(False, f"no free spot on {surface}")
+        return SkillResult(False, f"no free spot {where}")
     lo, hi = _aabb(ctx, obj)
     ee = robot.ee_position()
     off_x, off_y = ee[0] - (lo[0] + hi[0]) / 2, ee[1] - (lo[1] + hi[1]) / 2
@@ -304,7 +357,7 @@ def place_on_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str) 
             break
         last = robot.last_reason
     else:
-        return SkillResult(False, f"no free spot on {surface} within reach of the arm ({len(spots)} free): {last}")
+        return SkillResult(False, f"no free spot {where} within reach of the arm ({len(spots)} free): {last}")
     return _release_and_settle(ctx, obj, surface)
 
 
@@ -601,6 +654,7 @@ SKILLS: dict[str, Skill] = {
     "navigate": navigate,
     "pick_from_surface": pick_from_surface,
     "place_on_surface": place_on_surface,
+    "place_next_to_surface": place_next_to_surface,
     "pick_from_receptacle": pick_from_receptacle,
     "open": open_,
     "close": close,
@@ -609,5 +663,5 @@ SKILLS: dict[str, Skill] = {
 }
 
 __all__ = ["ARM_STANDOFF", "MANIP_RANGE", "SKILLS", "close", "distance_to", "free_spots", "in_contact",
-           "navigate", "open_", "pick_from_surface", "place_on_surface", "power_off", "power_on",
-           "surface_top"]
+           "navigate", "open_", "pick_from_surface", "place_next_to_surface", "place_on_surface", "power_off",
+           "power_on", "surface_top"]

@@ -16,7 +16,7 @@ from pathlib import Path
 import pybullet as p
 import pytest
 
-from scenes.extract import diff_scene_graphs, extract_scene_graph
+from scenes.extract import NEXT_TO_M, diff_scene_graphs, extract_next_to, extract_scene_graph, footprint_gap
 from scenes.geometry import UNASSIGNED_ROOM, Box, DoorPlan, FurniturePlan, HouseLayout, ObjectPlan, RoomPlan
 from scenes.graph import Link, SceneGraph
 from scenes.layout import plan_layout
@@ -165,6 +165,44 @@ def test_round_trip_of_the_hand_made_scene_is_exact(world: World):
     # Unassigned furniture (the stool) gets no room link, and the graph comes back identical.
     assert extracted.parent("stool_9") is None
     assert extracted.to_dict() == graph.to_dict()
+
+
+def _put(world: World, name: str, x: float, y: float, z: float) -> None:
+    p.resetBasePositionAndOrientation(world.body(name), (x, y, z), (0, 0, 0, 1), physicsClientId=world.client)
+
+
+def test_next_to_is_extracted_while_physically_true(world: World):
+    assert world.next_to == set() and extract_next_to(world) == set()
+    _put(world, "apple_8", 1.15, 1, 0.79)          # on the table, 7 cm from the mug
+    world.step(120)
+    world.next_to.add(("apple_8", "mug_5", "table_2"))
+    world.next_to.add(("apple_8", "mug_5", "shelf_3"))          # not their support: never true
+    assert extract_next_to(world) == {("apple_8", "mug_5", "table_2")}
+    assert world.next_to == {("apple_8", "mug_5", "table_2")}
+    # scene graphs have no next_to: the round trip is untouched
+    assert Link("table_2", "apple_8", "on") in extract_scene_graph(world).links
+    # moved apart on the same table: no longer next to, and forgotten
+    _put(world, "apple_8", 1.35, 0.75, 0.79)
+    _put(world, "mug_5", 0.65, 1.25, 0.8)
+    world.step(120)
+    graph = extract_scene_graph(world)
+    assert {Link("table_2", "apple_8", "on"), Link("table_2", "mug_5", "on")} <= set(graph.links)
+    assert footprint_gap(p.getAABB(world.body("apple_8"), physicsClientId=world.client),
+                         p.getAABB(world.body("mug_5"), physicsClientId=world.client)) > NEXT_TO_M
+    assert extract_next_to(world, graph) == set() and world.next_to == set()
+
+
+def test_next_to_needs_the_same_support_and_a_free_hand(world: World):
+    _put(world, "apple_8", 1.15, 1, 0.79)
+    world.step(120)
+    world.next_to.add(("apple_8", "mug_5", "table_2"))
+    world.agents[0].holding = "apple_8"
+    assert extract_next_to(world) == set() and world.next_to == set()
+    world.agents[0].holding = None
+    world.next_to.add(("apple_8", "mug_5", "table_2"))
+    _put(world, "mug_5", 3, 1, 0.56)               # onto the shelf, which is farther than NEXT_TO_M anyway
+    world.step(120)
+    assert extract_next_to(world) == set()
 
 
 def test_state_store_changes_show_in_the_extracted_graph(world: World):

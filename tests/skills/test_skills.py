@@ -15,6 +15,7 @@ import pytest
 
 from planner.atoms import GroundAction
 from planner.simulator import Simulator
+from scenes.extract import NEXT_TO_M, footprint_gap
 from scenes.layout import plan_layout, spawn_point
 from scenes.reader import load_scene
 from scenes.world import World, build_world
@@ -179,6 +180,57 @@ def test_place_without_a_free_spot_fails_honestly(ctx: ExecutionContext) -> None
     assert not res.ok and res.reason == "no free spot on dish_sponge_17"
     assert ctx.robot.held == "mug_12"
     assert world.pose("mug_12")[0] == pytest.approx(held_at, abs=1e-6)
+
+
+def checked(ctx: ExecutionContext, text: str) -> SkillResult:
+    """Run `text` and assert that the skill succeeded and the transition check agrees."""
+    action = GroundAction.parse(text)
+    before = observe(ctx)
+    res = run_action(ctx, action)
+    assert res.ok, res.reason
+    check = check_transition(before, action, observe(ctx), Simulator())
+    assert check.ok, check
+    return res
+
+
+def test_place_next_to_surface_then_pick_again(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    cid = world.client
+    go(ctx, "mug_12")
+    checked(ctx, "(pick_from_surface agent_0 mug_12 kitchen_counter_4)")
+    n = constraints(world)
+    go(ctx, "kitchen_counter_4")
+    checked(ctx, "(place_next_to_surface agent_0 mug_12 coffee_maker_13 kitchen_counter_4)")
+    assert ctx.robot.held is None and ctx.agent.holding is None and constraints(world) == n - 1
+    assert in_contact(ctx, "mug_12", "kitchen_counter_4")
+    assert in_contact(ctx, "coffee_maker_13", "kitchen_counter_4")
+    mug = p.getAABB(world.bodies["mug_12"], physicsClientId=cid)
+    maker = p.getAABB(world.bodies["coffee_maker_13"], physicsClientId=cid)
+    assert footprint_gap(mug, maker) <= NEXT_TO_M
+    assert mug[0][2] == pytest.approx(world.layout.furniture["kitchen_counter_4"].support_z, abs=0.02)
+    _, orn = p.getBasePositionAndOrientation(world.bodies["mug_12"], physicsClientId=cid)
+    assert math.degrees(math.acos(min(1.0, p.getMatrixFromQuaternion(orn)[8]))) < 10.0    # upright
+    atom = ("next_to", "mug_12", "coffee_maker_13", "kitchen_counter_4")
+    assert atom in observe(ctx).atoms
+    assert world.next_to == {("mug_12", "coffee_maker_13", "kitchen_counter_4")}
+    # picking the mug again breaks the relation, as the domain's pick effect says
+    go(ctx, "mug_12")
+    checked(ctx, "(pick_from_surface agent_0 mug_12 kitchen_counter_4)")
+    assert atom not in observe(ctx).atoms and world.next_to == set()
+
+
+def test_place_next_to_a_ref_not_on_that_surface_fails(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    go(ctx, "mug_12")
+    assert act(ctx, "(pick_from_surface agent_0 mug_12 kitchen_counter_4)").ok
+    n = constraints(world)
+    go(ctx, "kitchen_counter_4")
+    held_at = world.pose("mug_12")[0]
+    res = act(ctx, "(place_next_to_surface agent_0 mug_12 dish_sponge_17 kitchen_counter_4)")
+    assert not res.ok and res.reason == "dish_sponge_17 is not on kitchen_counter_4"
+    assert ctx.robot.held == "mug_12" and constraints(world) == n
+    assert world.pose("mug_12")[0] == pytest.approx(held_at, abs=1e-6)
+    assert world.next_to == set()
 
 
 # ---------------------------------------------------------------------- power
