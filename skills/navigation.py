@@ -2,8 +2,10 @@
 
 Why a grid from the *world* (not the layout): the world is the truth after skills ran —
 an opened fridge door sweeps into the aisle, a test or skill may add a blocking body —
-so the grid is rebuilt from the static bodies' current AABBs (links included, so a door
-counts at its current angle). Objects are ignored: they are small and sit on furniture.
+so the grid is rebuilt from the static bodies' current AABBs, base and each link apart (a
+door counts at its current angle, and an open door does not block the floor in front of
+the opening, as the union box of carcass and door would). Objects are ignored: they are
+small and sit on furniture.
 
 The planner is 8-connected A* (diagonal cost sqrt 2, no cutting a corner past an occupied
 cell). Its goal is any free cell within `stop_within` (1.5 m, as in the paper) of the
@@ -25,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from scenes.geometry import Box, RoomPlan
-from skills.robot import BASE_HEIGHT, Robot, body_aabb, static_bodies
+from skills.robot import BASE_HEIGHT, Robot, body_aabb, link_aabbs, static_bodies
 
 if TYPE_CHECKING:
     from scenes.world import World
@@ -65,10 +67,13 @@ class OccupancyGrid:
         ny = math.ceil((max(r.y1 for r in rooms) + pad - y0) / resolution)
         grid = cls(np.zeros((nx, ny), dtype=bool), x0, y0, resolution, robot_radius)
         for body in static_bodies(world):
-            lo, hi = body_aabb(world.client, body)
-            if lo[2] > ROBOT_TOP or hi[2] <= 0.01:      # overhead, or flat on the floor
-                continue
-            grid.mark_rect(lo[0] - robot_radius, lo[1] - robot_radius, hi[0] + robot_radius, hi[1] + robot_radius)
+            # Base and links one by one: the union of a carcass and its open door would
+            # cover the very floor in front of the opening that the robot must stand on.
+            for lo, hi in link_aabbs(world.client, body):
+                if lo[2] > ROBOT_TOP or hi[2] <= 0.01:      # overhead, or flat on the floor
+                    continue
+                grid.mark_rect(lo[0] - robot_radius, lo[1] - robot_radius, hi[0] + robot_radius,
+                               hi[1] + robot_radius)
         return grid
 
     @classmethod
@@ -263,6 +268,40 @@ def resolve_target(world: World, name: str) -> tuple[Box, float | None, RoomPlan
     raise KeyError(f"{name} is not a room, body or person of this world")
 
 
+#: The band in front of a cavity's opening that `front_region` offers: from just clear of the
+#: (closed) door, inflated by the robot's radius, out to where the arm still reaches in.
+FRONT_NEAR = 0.38
+FRONT_FAR = (0.5, 0.65)     # the nearer band first: A* stops at the first goal cell, the band's far edge
+#: How far to either side of the object the front band reaches (clipped to the cavity's width).
+FRONT_SIDE = 0.45
+
+
+def front_region(world: World, name: str, far: float = FRONT_FAR[-1]) -> tuple[Box, XY] | None:
+    """For an object inside a furniture cavity: the floor band in front of the opening, and the object's (x, y).
+
+    None for anything else. A robot that stops anywhere within 0.8 m of an object in a
+    fridge may stand beside the carcass, where the arm would have to reach through a side
+    panel; this band lies straight in front of the opening, centred on the object laterally
+    (the door's swing is left to the occupancy grid). Layout yaws are 0 or pi.
+    """
+    plan = world.layout.objects.get(name)
+    while plan is not None and plan.parent in world.layout.objects:
+        plan = world.layout.objects[plan.parent]
+    if plan is None or plan.relation != "in" or name not in world.bodies:
+        return None
+    furn = world.layout.furniture.get(plan.parent)
+    if furn is None or furn.cavity is None:
+        return None
+    b, cav = furn.body, furn.cavity
+    back = 1.0 if cav.y < b.y else -1.0     # +1: the opening faces -y (the cavity is shifted off the front panel)
+    lo, hi = body_aabb(world.client, world.bodies[name])
+    ox, oy = (lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2
+    xa, xb = max(ox - FRONT_SIDE, cav.x - cav.hx), min(ox + FRONT_SIDE, cav.x + cav.hx)
+    front = b.y - back * b.hy
+    ya, yb = sorted((front - back * FRONT_NEAR, front - back * far))
+    return Box((xa + xb) / 2, (ya + yb) / 2, 0.0, (xb - xa) / 2, (yb - ya) / 2, 0.0), (ox, oy)
+
+
 def navigate(world: World, robot: Robot, target_name: str, *, stop_within: float = STOP_WITHIN,
              grid: OccupancyGrid | None = None) -> NavResult:
     """Drive the robot to within `stop_within` of `target_name` (a room, furniture, object or person).
@@ -279,7 +318,18 @@ def navigate(world: World, robot: Robot, target_name: str, *, stop_within: float
     stop = stop_within if stop_override is None else stop_override
     if grid is None:
         grid = OccupancyGrid.from_world(world)
-    path = plan_path(grid, (x, y), box, stop, region)
+    face_xy = (box.x, box.y)
+    path = None
+    for far in FRONT_FAR:    # an object in a cavity: in front of the opening if that is reachable
+        front = front_region(world, target_name, far)
+        if front is None:
+            break
+        path = plan_path(grid, (x, y), front[0], 0.0, region)
+        if path is not None:
+            box, stop, face_xy = front[0], 0.0, front[1]
+            break
+    if path is None:
+        path = plan_path(grid, (x, y), box, stop, region)
     if path is None:
         where = f"in {region.name}" if region is not None else "anywhere"
         return NavResult(False, f"no path from ({x:.2f}, {y:.2f}) to {target_name}: no free cell {where} within "
@@ -299,7 +349,8 @@ def navigate(world: World, robot: Robot, target_name: str, *, stop_within: float
         moved += math.hypot(wx - cx, wy - cy)
         cx, cy, cyaw = wx, wy, step_yaw
         poses.append((cx, cy, cyaw))
-    face = math.atan2(box.y - cy, box.x - cx) if math.hypot(box.x - cx, box.y - cy) > 1e-6 else cyaw
+    fx, fy = face_xy
+    face = math.atan2(fy - cy, fx - cx) if math.hypot(fx - cx, fy - cy) > 1e-6 else cyaw
     if robot.set_base(cx, cy, face):       # turning in place; keep the travel heading if even that is blocked
         poses.append((cx, cy, face))
     final = float(footprint_distance(box, cx, cy))
@@ -309,5 +360,5 @@ def navigate(world: World, robot: Robot, target_name: str, *, stop_within: float
     return NavResult(True, "", path, moved, len(poses), moved / BASE_SPEED, poses)
 
 
-__all__ = ["BASE_SPEED", "STOP_WITHIN", "NavResult", "OccupancyGrid", "footprint_distance", "navigate",
+__all__ = ["BASE_SPEED", "STOP_WITHIN", "NavResult", "OccupancyGrid", "footprint_distance", "front_region", "navigate",
            "path_length", "plan_path", "resolve_target"]

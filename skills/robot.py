@@ -107,6 +107,19 @@ def body_aabb(client: int, body: int) -> tuple[Vec3, Vec3]:
     return (lo[0], lo[1], lo[2]), (hi[0], hi[1], hi[2])
 
 
+def link_aabbs(client: int, body: int) -> list[tuple[Vec3, Vec3]]:
+    """The AABB of a body's base and of each of its links, separately (a door at its current angle is its own box).
+
+    Unlike `body_aabb`, an open door does not inflate the box to cover the floor in front
+    of the carcass; the occupancy grid rasterises these so the opening stays free.
+    """
+    out: list[tuple[Vec3, Vec3]] = []
+    for link in range(-1, p.getNumJoints(body, physicsClientId=client)):
+        lo, hi = p.getAABB(body, link, physicsClientId=client)
+        out.append(((lo[0], lo[1], lo[2]), (hi[0], hi[1], hi[2])))
+    return out
+
+
 def _aabbs_overlap(a: tuple[Sequence[float], Sequence[float]], b: tuple[Sequence[float], Sequence[float]],
                    margin: float) -> bool:
     return all(a[0][k] - margin <= b[1][k] and b[0][k] - margin <= a[1][k] for k in range(3))
@@ -421,5 +434,5 @@ def _fmt(v: Sequence[float]) -> str:
     return "(" + ", ".join(f"{c:.2f}" for c in v) + ")"
 
 
-__all__ = ["BASE_HEIGHT", "BASE_RADIUS", "EE_LINK", "HAND_LINK", "Robot", "body_aabb", "robot_body_ids",
+__all__ = ["BASE_HEIGHT", "BASE_RADIUS", "EE_LINK", "HAND_LINK", "Robot", "body_aabb", "link_aabbs", "robot_body_ids",
            "robots_in", "static_bodies"]

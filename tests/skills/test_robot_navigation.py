@@ -213,3 +213,49 @@ def test_navigate_largest_fixture_scene(tgpo_demo_dir: Path) -> None:
             assert float(footprint_distance(box, x, y)) <= 1.5
             print(f"{name}: grid {t_grid * 1000:.1f} ms, A* {t_astar * 1000:.0f} ms, navigate {t_nav * 1000:.0f} ms, "
                   f"{result.length_m:.1f} m in {result.steps} steps")
+
+
+def _open_fridge(world: World) -> None:
+    door = world.doors["refrigerator_41"]
+    p.resetJointState(door.body, door.joint, door.plan.open_angle, physicsClientId=world.client)
+
+
+def test_open_door_leaves_floor_in_front_of_opening_free(tgpo_demo_dir: Path) -> None:
+    """Regression (fixture plan 1): the grid used the union AABB of carcass and open door, which covered the
+    floor in front of the fridge, so a robot standing there after a pick had no free start cell."""
+    with _world(tgpo_demo_dir / "scenes" / "scene_graph_2.json") as world:
+        _open_fridge(world)
+        fridge = world.layout.furniture["refrigerator_41"].body
+        front = fridge.y - fridge.hy
+        grid = OccupancyGrid.from_world(world)
+        stand = (fridge.x - 0.34, front - 0.5)          # where plan 1's pick of carrots_21 left the robot
+        assert grid.is_free(*grid.cell(*stand))
+        door = world.doors["refrigerator_41"].plan       # the swung door itself still blocks its cells
+        assert not grid.is_free(*grid.cell(door.hinge_x, door.hinge_y - 0.4))
+        bedroom = next(r for r in world.layout.rooms if r.name == "bedroom_6")
+        box, stop, region = resolve_target(world, "bedroom_6")
+        assert plan_path(grid, stand, box, stop, region) is not None
+        assert bedroom.contains(*plan_path(grid, stand, box, stop, region)[-1])
+
+
+def test_navigate_to_object_in_fridge_stops_in_front_of_opening(tgpo_demo_dir: Path) -> None:
+    """Regression (fixture plan 1): stopping anywhere within 0.8 m of tomatoes_22 left the robot beside the
+    fridge, reaching through its side panel; it must stop in front of the opening, within the arm's reach."""
+    from skills.navigation import front_region
+    from skills.robot import ARM_MOUNT_X, BASE_HEIGHT, MAX_REACH, SHOULDER_Z
+
+    with _world(tgpo_demo_dir / "scenes" / "scene_graph_2.json") as world:
+        _open_fridge(world)
+        robot = _spawn(world)
+        assert front_region(world, "refrigerator_41") is None          # furniture itself: no band
+        result = navigate(world, robot, "tomatoes_22", stop_within=0.8)
+        assert result.ok, result.reason
+        x, y, yaw = robot.pose()
+        fridge = world.layout.furniture["refrigerator_41"]
+        cav = fridge.cavity
+        assert cav is not None
+        assert cav.x - cav.hx <= x <= cav.x + cav.hx                    # straight in front of the opening
+        assert y < fridge.body.y - fridge.body.hy - 0.3                 # on the aisle side, clear of the carcass
+        pos, _ = p.getBasePositionAndOrientation(world.bodies["tomatoes_22"], physicsClientId=world.client)
+        shoulder = (x + ARM_MOUNT_X * math.cos(yaw), y + ARM_MOUNT_X * math.sin(yaw), BASE_HEIGHT + SHOULDER_Z)
+        assert math.dist(shoulder, pos) <= MAX_REACH
