@@ -230,28 +230,6 @@ def _held_yaw(ctx: ExecutionContext, obj: str) -> float:
     return math.atan2(m[3], m[0])
 
 
-def _reach_pose(ctx: ExecutionContext, target: tuple[float, float, float],
-                orn: tuple[float, float, float, float], tolerance: float = 0.01) -> bool:
-    """Like `Robot.reach`, but with the hand in orientation `orn` (no free-orientation fallback)."""
-    robot = ctx.robot
-    start = robot.joints()
-    q = robot._ik(target, orn)
-    robot._move_joints(q)
-    _, ee_orn = robot._ee_pose()
-    twist = 2 * math.acos(min(1.0, abs(sum(a * b for a, b in zip(ee_orn, orn, strict=True)))))
-    if math.dist(robot.ee_position(), target) <= tolerance and twist < math.radians(3):
-        reason = robot.collision()
-        if reason is None:
-            robot.last_reason = ""
-            return True
-        robot.last_reason = f"reaching {target}: {reason}"
-    else:
-        robot.last_reason = f"target {target} out of reach with the object upright"
-    robot._set_joints(start)
-    robot._hold_joints()
-    return False
-
-
 def _place_upright(ctx: ExecutionContext, obj: str, surface: str, top: float,
                    near: str | None = None) -> bool | None:
     """Bring the held `obj` upright (its planned orientation, any yaw) just above a free spot of `surface`.
@@ -263,7 +241,7 @@ def _place_upright(ctx: ExecutionContext, obj: str, surface: str, top: float,
     free at any tried yaw, else whether one was reached.
     """
     robot = ctx.robot
-    offset = robot._grasp_offset
+    offset = robot.grasp_offset
     plan = ctx.world.layout.objects.get(obj)
     if offset is None or plan is None:
         return False
@@ -284,7 +262,7 @@ def _place_upright(ctx: ExecutionContext, obj: str, surface: str, top: float,
             if math.dist(shoulder, ee_pos) > 0.9:
                 continue
             tried += 1
-            if _reach_pose(ctx, tuple(ee_pos), tuple(ee_orn)):
+            if ctx.robot.reach(tuple(ee_pos), tolerance=0.01, orientation=tuple(ee_orn)):
                 return True
             if tried >= 12:
                 return False

@@ -54,6 +54,8 @@ ARM_PENETRATION_TOL = 0.01
 GRASP_DISTANCE = 0.05
 #: Beyond this from the shoulder the Panda cannot reach; saves an IK call for hopeless targets.
 MAX_REACH = 1.0
+#: How far the hand may turn from an asked orientation and still count as in it.
+MAX_TWIST = math.radians(3.0)
 SHOULDER_Z = 0.333
 ARM_HOLD_FORCE = 500.0
 IK_ROUNDS = 8
@@ -311,12 +313,15 @@ class Robot:
         self._set_joints(start)
         return q
 
-    def reach(self, target_xyz: Sequence[float], tolerance: float = 0.03) -> bool:
+    def reach(self, target_xyz: Sequence[float], tolerance: float = 0.03,
+              orientation: Quat | None = None) -> bool:
         """Move the end effector to `target_xyz`; False (arm unchanged) when it cannot get within `tolerance`.
 
-        A top-down hand is tried first (what a pick wants), then any orientation. The
-        result is checked on the simulated arm, and a final pose that sinks the arm or a
-        held object into a static body is refused too. `last_reason` says why it failed.
+        Without `orientation`, a top-down hand is tried first (what a pick wants), then any
+        orientation; with it, only that hand orientation counts (within 3°), which is what
+        placing an object upright needs. The result is checked on the simulated arm, and a
+        final pose that sinks the arm or a held object into a static body is refused too.
+        `last_reason` says why it failed.
         """
         target = (float(target_xyz[0]), float(target_xyz[1]), float(target_xyz[2]))
         x, y, yaw = self._pose
@@ -329,22 +334,29 @@ class Robot:
         statics = self._statics()
         down = p.getQuaternionFromEuler((math.pi, 0.0, yaw))
         best = math.inf
-        for orn in (down, None):
+        for orn in ((orientation,) if orientation is not None else (down, None)):
             q = self._ik(target, orn)
             self._move_joints(q)
             err = math.dist(self.ee_position(), target)
             best = min(best, err)
-            if err <= tolerance:
+            if err <= tolerance and (orientation is None or _angle(self._ee_pose()[1], orientation) < MAX_TWIST):
                 reason = self._collision(statics)
                 if reason is None:
                     self.last_reason = ""
                     return True
                 self.last_reason = f"reaching {_fmt(target)}: {reason}"
+            elif err <= tolerance:
+                self.last_reason = f"target {_fmt(target)} not reachable with the hand in the asked orientation"
             else:
                 self.last_reason = f"target {_fmt(target)} out of reach (best {best:.3f} m off)"
             self._set_joints(start)
             self._hold_joints()
         return False
+
+    @property
+    def grasp_offset(self) -> tuple[Vec3, Quat] | None:
+        """The held object's pose in the end-effector frame (None when the hand is empty)."""
+        return self._grasp_offset
 
     def stow(self) -> bool:
         """Fold the arm over the base (the driving pose); False, arm unchanged, if that collides."""
@@ -428,6 +440,11 @@ class Robot:
         body = self.world.bodies[self.held]
         p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.client)
         p.resetBaseVelocity(body, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), physicsClientId=self.client)
+
+
+def _angle(q0: Sequence[float], q1: Sequence[float]) -> float:
+    """Rotation angle between two unit quaternions, in radians."""
+    return 2 * math.acos(min(1.0, abs(sum(a * b for a, b in zip(q0, q1, strict=True)))))
 
 
 def _fmt(v: Sequence[float]) -> str:
