@@ -9,8 +9,6 @@ candle) are set in the state store, which is where the skills read them from.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
-from pathlib import Path
 
 import pybullet as p
 import pytest
@@ -18,25 +16,13 @@ import pytest
 from planner.atoms import GroundAction
 from planner.simulator import Simulator
 from scenes.geometry import RoomPlan
-from scenes.layout import plan_layout, spawn_point
-from scenes.reader import load_scene
-from scenes.world import build_world
+from scenes.layout import spawn_point
 from skills.base import ExecutionContext, SkillResult
 from skills.check import check_transition, observe
 from skills.dispatch import run_action
 from skills.household import PERSON_RADIUS, ensure_person_body, person_grasp
 from skills.library import in_contact
-from skills.robot import Robot, static_bodies
-
-COFFEE = Path(__file__).resolve().parents[2] / "examples" / "coffee_scene.json"
-
-
-@pytest.fixture
-def ctx() -> Iterator[ExecutionContext]:
-    graph = load_scene(COFFEE)
-    with build_world(graph, plan_layout(graph), settle_s=0.2) as world:
-        x, y = spawn_point(world.layout, world.graph, "agent_0")
-        yield ExecutionContext(world, Robot.spawn(world, x, y))
+from skills.robot import static_bodies
 
 
 def act(ctx: ExecutionContext, text: str) -> SkillResult:

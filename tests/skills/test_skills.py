@@ -7,8 +7,6 @@ grasp constraints, door joint angles), not only the skill's flag.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
-from pathlib import Path
 
 import pybullet as p
 import pytest
@@ -16,25 +14,12 @@ import pytest
 from planner.atoms import GroundAction
 from planner.simulator import Simulator
 from scenes.extract import NEXT_TO_M, footprint_gap
-from scenes.layout import plan_layout, spawn_point
-from scenes.reader import load_scene
-from scenes.world import World, build_world
+from scenes.world import World
 from skills.base import ExecutionContext, SkillResult
 from skills.check import check_transition, observe
 from skills.dispatch import run_action
 from skills.executor import execute_plan
 from skills.library import ARM_STANDOFF, distance_to, in_contact, inside_cavity
-from skills.robot import Robot
-
-COFFEE = Path(__file__).resolve().parents[2] / "examples" / "coffee_scene.json"
-
-
-@pytest.fixture
-def ctx() -> Iterator[ExecutionContext]:
-    graph = load_scene(COFFEE)
-    with build_world(graph, plan_layout(graph), settle_s=0.2) as world:
-        x, y = spawn_point(world.layout, world.graph, "agent_0")
-        yield ExecutionContext(world, Robot.spawn(world, x, y))
 
 
 def act(ctx: ExecutionContext, text: str) -> SkillResult:
