@@ -137,15 +137,23 @@ def navigate(ctx: ExecutionContext, agent: str, source: str, target: str) -> Ski
 
 
 # ---------------------------------------------------------------------- pick and place
-def pick_from_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str) -> SkillResult:
-    """Reach the top of `obj`, grasp it and lift it clear of `surface`."""
-    robot = ctx.robot
-    if robot.held is not None:
-        return SkillResult(False, f"hand is not empty: holding {robot.held}")
-    for name in (obj, surface):
+def _ready_to_pick(ctx: ExecutionContext, obj: str, support: str) -> SkillResult | None:
+    """The physical preconditions every pick shares: a free hand, and `obj` and its support within reach."""
+    if ctx.robot.held is not None:
+        return SkillResult(False, f"hand is not empty: holding {ctx.robot.held}")
+    for name in (obj, support):
         fail = _in_reach(ctx, name)
         if fail is not None:
             return fail
+    return None
+
+
+def pick_from_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str) -> SkillResult:
+    """Reach the top of `obj`, grasp it and lift it clear of `surface`."""
+    robot = ctx.robot
+    fail = _ready_to_pick(ctx, obj, surface)
+    if fail is not None:
+        return fail
     lo, hi = _aabb(ctx, obj)
     top = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.01)
     if not robot.reach(top):
@@ -499,12 +507,9 @@ def pick_from_receptacle(ctx: ExecutionContext, agent: str, obj: str, r: str) ->
     door, `is_open` true in the state store when it `can_be_opened`.
     """
     robot = ctx.robot
-    if robot.held is not None:
-        return SkillResult(False, f"hand is not empty: holding {robot.held}")
-    for name in (obj, r):
-        fail = _in_reach(ctx, name)
-        if fail is not None:
-            return fail
+    fail = _ready_to_pick(ctx, obj, r)
+    if fail is not None:
+        return fail
     fail = _receptacle_ready(ctx, r)
     if fail is not None:
         return fail
