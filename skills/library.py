@@ -7,12 +7,15 @@ door, a full hand, no free spot). Every manipulation requires the base within
 `MANIP_RANGE` (1.5 m, the paper's navigation stop distance) of the target's AABB.
 
 Implemented: navigate, pick_from_surface, place_on_surface, place_next_to_surface,
-pick_from_receptacle, open, close, power_on, power_off. Cavity floors stand on a 0.30 m plinth (scenes/layout.py), so
+pick_from_receptacle, place_in_receptacle, place_next_to_inside, open, close, power_on,
+power_off. Cavity floors stand on a 0.30 m plinth (scenes/layout.py), so
 the arm reaches into them. A receptacle must be open: a door past half its open angle
 (`World.is_open`), or, with no door, `is_open` in the state store. The hand reaches in
 top-down, from the base's pose or from a collision-checked pose in front of the opening,
-grasps, lifts 1 cm off the floor and withdraws through the open front. Not implemented
-yet: place_in_receptacle, place_next_to_inside. place_next_to_surface places like
+grasps, lifts 1 cm off the floor and withdraws through the open front; placing inside
+goes the same way in reverse, to a free spot of the cavity floor nearest the opening.
+Every place heats what it puts on or in a powered-on heating device (the domain's
+conditional effect). place_next_to_surface places like
 place_on_surface, on a free spot within NEXT_TO_M of the reference, and records the
 relation in `World.next_to` (the extractor keeps it while it is physically true).
 """
@@ -60,6 +63,8 @@ DOOR_TOL_RAD = 0.03
 DOOR_MAX_S = 4.0
 DOOR_FORCE = 100.0
 CONTACT_M = 0.005
+#: A spot on a cavity floor keeps this far from the cavity's side walls (the fingers need room).
+CAVITY_SIDE_M = 0.03
 
 Skill = Callable[..., SkillResult]
 
@@ -238,15 +243,20 @@ def _held_yaw(ctx: ExecutionContext, obj: str) -> float:
     return math.atan2(m[3], m[0])
 
 
-def _place_upright(ctx: ExecutionContext, obj: str, surface: str, top: float,
-                   near: str | None = None) -> bool | None:
-    """Bring the held `obj` upright (its planned orientation, any yaw) just above a free spot of `surface`.
+def _place_upright(ctx: ExecutionContext, obj: str, top: float,
+                   spots_for: Callable[[tuple[float, float]], list[tuple[float, float]]],
+                   reach: Callable[[tuple[float, float, float], tuple[float, float, float, float]], bool],
+                   axis_yaw: float | None = None) -> bool | None:
+    """Bring the held `obj` upright (its planned orientation, any yaw) just above a free spot at height `top`.
 
-    With `near`, only the free spots next to it count (see `free_spots`).
-
-    The hand orientation follows from the grasp: a hand that grasped at a tilt (inside a
-    cavity) must be tilted back, else the object lands on its edge. None when no spot is
-    free at any tried yaw, else whether one was reached.
+    `spots_for(half)` lists the free spots for a footprint of half extents `half` (the
+    object as it will stand at a tried yaw); `reach(hand_position, hand_orientation)` moves
+    the hand there. The hand orientation follows from the grasp: a hand that grasped at a
+    tilt (inside a cavity) must be tilted back, else the object lands on its edge. The
+    yaws tried are the held heading and its quarter turns, or, with `axis_yaw`, that
+    axis's quarter turns nearest the held heading first (an object squared to a cavity's
+    walls fits where a skewed one does not). None when no spot is free at any tried yaw,
+    else whether one was reached.
     """
     robot = ctx.robot
     offset = robot.grasp_offset
@@ -254,27 +264,43 @@ def _place_upright(ctx: ExecutionContext, obj: str, surface: str, top: float,
     if offset is None or plan is None:
         return False
     inv_pos, inv_orn = p.invertTransform(*offset)
-    x, y, yaw = robot.pose()
-    shoulder = (x + ARM_MOUNT_X * math.cos(yaw), y + ARM_MOUNT_X * math.sin(yaw), BASE_HEIGHT + SHOULDER_Z)
     z = top + plan.body.hz + PLACE_DROP_M
     heading = _held_yaw(ctx, obj)
     any_free = False
     tried = 0
-    for turn in (0.0, math.pi / 2, -math.pi / 2, math.pi):
-        psi = heading + turn
-        spots = free_spots(ctx, obj, surface, _upright_half(ctx, obj, psi), near)
+    if axis_yaw is None:
+        yaws = [heading + turn for turn in (0.0, math.pi / 2, -math.pi / 2, math.pi)]
+    else:
+        yaws = sorted((axis_yaw + k * math.pi / 2 for k in range(4)),
+                      key=lambda a: abs(math.atan2(math.sin(a - heading), math.cos(a - heading))))
+    for psi in yaws:
+        spots = spots_for(_upright_half(ctx, obj, psi))
         any_free = any_free or bool(spots)
         obj_orn = p.getQuaternionFromEuler((0.0, 0.0, psi))
         for sx, sy in spots[:6]:
             ee_pos, ee_orn = p.multiplyTransforms((sx, sy, z), obj_orn, inv_pos, inv_orn)
-            if math.dist(shoulder, ee_pos) > 0.9:
-                continue
             tried += 1
-            if ctx.robot.reach(tuple(ee_pos), tolerance=0.01, orientation=tuple(ee_orn)):
+            if reach(tuple(ee_pos), tuple(ee_orn)):
                 return True
             if tried >= 12:
                 return False
     return None if not any_free else False
+
+
+def _reach_from_base(ctx: ExecutionContext, ee_pos: tuple[float, float, float],
+                     ee_orn: tuple[float, float, float, float]) -> bool:
+    """Reach a hand pose from where the base stands (poses farther than 0.9 m from the shoulder are skipped)."""
+    x, y, yaw = ctx.robot.pose()
+    shoulder = (x + ARM_MOUNT_X * math.cos(yaw), y + ARM_MOUNT_X * math.sin(yaw), BASE_HEIGHT + SHOULDER_Z)
+    if math.dist(shoulder, ee_pos) > 0.9:
+        return False
+    return ctx.robot.reach(ee_pos, tolerance=0.01, orientation=ee_orn)
+
+
+def _tilt_deg(ctx: ExecutionContext, obj: str) -> float:
+    """How far `obj`'s local z axis leans from the vertical."""
+    _, orn = p.getBasePositionAndOrientation(ctx.world.bodies[obj], physicsClientId=ctx.world.client)
+    return math.degrees(math.acos(max(-1.0, min(1.0, p.getMatrixFromQuaternion(orn)[8]))))
 
 
 def place_on_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str) -> SkillResult:
@@ -323,12 +349,12 @@ def place_next_to_surface(ctx: ExecutionContext, agent: str, obj: str, ref: str,
 
 def _place(ctx: ExecutionContext, obj: str, surface: str, near: str | None = None) -> SkillResult:
     """The placing shared by place_on_surface and place_next_to_surface (spots next to `near` when given)."""
-    robot, world = ctx.robot, ctx.world
+    robot = ctx.robot
     where = f"next to {near} on {surface}" if near is not None else f"on {surface}"
     top = surface_top(ctx, surface)
-    _, orn = p.getBasePositionAndOrientation(world.bodies[obj], physicsClientId=world.client)
-    tilt = math.degrees(math.acos(max(-1.0, min(1.0, p.getMatrixFromQuaternion(orn)[8]))))
-    if tilt > UPRIGHT_TOL_DEG and _place_upright(ctx, obj, surface, top, near):
+    if _tilt_deg(ctx, obj) > UPRIGHT_TOL_DEG and _place_upright(
+            ctx, obj, top, lambda half: free_spots(ctx, obj, surface, half, near),
+            lambda pos, orn: _reach_from_base(ctx, pos, orn)):
         return _release_and_settle(ctx, obj, surface)
     spots = free_spots(ctx, obj, surface, near=near)
     if not spots:
@@ -361,6 +387,7 @@ def _release_and_settle(ctx: ExecutionContext, obj: str, surface: str) -> SkillR
         (px, py, pz), _ = p.getBasePositionAndOrientation(body, physicsClientId=world.client)
         return SkillResult(False, f"{obj} did not come to rest on {surface} (it is at ({px:.2f}, {py:.2f}, "
                                   f"{pz:.2f}))", steps * TIME_STEP, steps)
+    _heat_if_on(ctx, obj, surface)
     return SkillResult(True, "", steps * TIME_STEP, steps)
 
 
@@ -466,17 +493,22 @@ def _front_poses(ctx: ExecutionContext, r: str, point: tuple[float, float]) -> l
     return out
 
 
-def _reach_in(ctx: ExecutionContext, r: str, target: tuple[float, float, float]) -> bool:
-    """Reach `target` inside `r`: from where the base is, else from a base pose in front of the opening."""
+def _reach_in(ctx: ExecutionContext, r: str, target: tuple[float, float, float],
+              orientation: tuple[float, float, float, float] | None = None) -> bool:
+    """Reach `target` inside `r`: from where the base is, else from a base pose in front of the opening.
+
+    With `orientation`, the hand must arrive in it (placing an object upright).
+    """
     robot = ctx.robot
-    if robot.reach(target):
+    tol = 0.03 if orientation is None else 0.01
+    if robot.reach(target, tol, orientation):
         return True
     last = robot.last_reason
     start = robot.pose()
     for pose in _front_poses(ctx, r, target[:2]):
         if not _line_clear_move(ctx, *pose):
             continue
-        if robot.reach(target):
+        if robot.reach(target, tol, orientation):
             return True
         last = robot.last_reason
         _line_clear_move(ctx, *start)
@@ -536,6 +568,141 @@ def pick_from_receptacle(ctx: ExecutionContext, agent: str, obj: str, r: str) ->
         robot.stow()
         return SkillResult(False, f"cannot lift {obj} out of {r}: {robot.last_reason}")
     return SkillResult(True, "")
+
+
+def cavity_free_spots(ctx: ExecutionContext, obj: str, r: str, half: tuple[float, float] | None = None,
+                      near: str | None = None) -> list[tuple[float, float]]:
+    """Points on `r`'s cavity floor where the held `obj` fits beside what is already inside.
+
+    The footprint is the held object's current AABB (as it hangs), or the half extents
+    `half` (x, y) of the object as it will stand; it keeps CAVITY_SIDE_M off the cavity
+    walls, and the object must fit under the cavity's top. Spots nearest the
+    opening come first (a furniture cavity is reached through its front), then nearest the
+    robot. With `near`, only spots within NEXT_TO_M of `near` count, nearest it first.
+    """
+    cav = _cavity_now(ctx, r)
+    if cav is None:
+        return []
+    lo, hi = _aabb(ctx, obj)
+    height = hi[2] - lo[2]
+    if half is None:
+        half = ((hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2)
+    else:
+        height = 2 * ctx.world.layout.objects[obj].body.hz
+    hx, hy = half[0] + SPOT_CLEARANCE_M, half[1] + SPOT_CLEARANCE_M
+    if height + PLACE_DROP_M > 2 * cav.hz:
+        return []
+    swap = abs(math.sin(cav.yaw)) > 0.5              # layout yaws are multiples of pi/2
+    cx, cy = (cav.hy, cav.hx) if swap else (cav.hx, cav.hy)
+    others = [_aabb(ctx, name) for name in ctx.world.layout.objects
+              if name not in (obj, r) and name in ctx.world.bodies and inside_cavity(ctx, name, r)]
+    xs = np.arange(cav.x - cx + CAVITY_SIDE_M + hx, cav.x + cx - CAVITY_SIDE_M - hx + 1e-9, SPOT_STEP_M)
+    ys = np.arange(cav.y - cy + CAVITY_SIDE_M + hy, cav.y + cy - CAVITY_SIDE_M - hy + 1e-9, SPOT_STEP_M)
+    spots = [(float(x), float(y)) for x in xs for y in ys
+             if all(x + hx <= a[0] or x - hx >= b[0] or y + hy <= a[1] or y - hy >= b[1] for a, b in others)]
+    rx, ry, _ = ctx.robot.pose()
+    facing = _facing(ctx, r)
+    if facing is None:
+        spots.sort(key=lambda s: math.hypot(s[0] - rx, s[1] - ry))
+    else:   # depth behind the front face, in SPOT_STEP_M bands; within a band nearest the robot
+        spots.sort(key=lambda s: (round(-((s[0] - cav.x) * facing[0] + (s[1] - cav.y) * facing[1]) / SPOT_STEP_M),
+                                  math.hypot(s[0] - rx, s[1] - ry)))
+    if near is not None:
+        ref = _aabb(ctx, near)
+        gaps = {s: footprint_gap(((s[0] - hx, s[1] - hy, 0.0), (s[0] + hx, s[1] + hy, 0.0)), ref) for s in spots}
+        spots = sorted((s for s in spots if gaps[s] <= NEXT_TO_M), key=lambda s: math.ceil(gaps[s] / SPOT_STEP_M))
+    return spots
+
+
+def _heat_if_on(ctx: ExecutionContext, obj: str, support: str) -> None:
+    """The domain's conditional effect of every place action: a powered-on heating device heats what it gets."""
+    states = ctx.world.states.get(support, {})
+    if states.get("is_heating_device") is True and states.get("is_powered_on") is True:
+        ctx.world.states.setdefault(obj, {})["is_heated"] = True
+
+
+def _place_inside(ctx: ExecutionContext, obj: str, r: str, near: str | None = None) -> SkillResult:
+    """Lower the held `obj` onto a free spot of `r`'s cavity floor, release, withdraw, verify containment."""
+    robot, world = ctx.robot, ctx.world
+    where = f"next to {near} in {r}" if near is not None else f"in {r}"
+    cav = _cavity_now(ctx, r)
+    assert cav is not None
+    floor = cav.z - cav.hz
+    start = robot.pose()
+    # squared to the cavity's walls first: a skewed or tilted object wastes the little room there is
+    upright = _place_upright(ctx, obj, floor, lambda half: cavity_free_spots(ctx, obj, r, half, near),
+                             lambda pos, orn: _reach_in(ctx, r, pos, orn), axis_yaw=cav.yaw)
+    if not upright:
+        upright_failure = f" (upright: {robot.last_reason})" if upright is False else ""
+        spots = cavity_free_spots(ctx, obj, r, near=near)
+        if not spots:
+            return SkillResult(False, f"no free spot {where} for {obj} as it hangs{upright_failure}")
+        lo, hi = _aabb(ctx, obj)
+        ee = robot.ee_position()
+        off_x, off_y = ee[0] - (lo[0] + hi[0]) / 2, ee[1] - (lo[1] + hi[1]) / 2
+        drop = ee[2] - lo[2]
+        last = ""
+        for x, y in spots[:8]:
+            if _reach_in(ctx, r, (x + off_x, y + off_y, floor + drop + PLACE_DROP_M)):
+                break
+            last = robot.last_reason
+        else:
+            robot.stow()
+            _line_clear_move(ctx, *start)
+            return SkillResult(False, f"no free spot {where} within reach of the arm ({len(spots)} free): {last}")
+    robot.release()
+    body = world.bodies[obj]
+    p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_WAKE_UP, physicsClientId=world.client)
+    steps = _settle(ctx, body)
+    if not _withdraw(ctx, r, robot.ee_position()[2]):
+        robot.stow()
+    steps += _settle(ctx, body)
+    if not inside_cavity(ctx, obj, r):
+        (px, py, pz), _ = p.getBasePositionAndOrientation(body, physicsClientId=world.client)
+        return SkillResult(False, f"{obj} did not come to rest in {r} (it is at ({px:.2f}, {py:.2f}, {pz:.2f}))",
+                           steps * TIME_STEP, steps)
+    _heat_if_on(ctx, obj, r)
+    return SkillResult(True, "", steps * TIME_STEP, steps)
+
+
+def place_in_receptacle(ctx: ExecutionContext, agent: str, obj: str, r: str) -> SkillResult:
+    """Put the held `obj` into the open `r`: on its cavity floor, front spots first, released and settled.
+
+    `r` must be open as for pick_from_receptacle; the hand goes in top-down from the base
+    pose or from a collision-checked pose in front of the opening, and withdraws the same way.
+    Success means the extractor's containment test holds for `obj` in `r` afterwards.
+    """
+    if ctx.robot.held != obj:
+        return SkillResult(False, f"not holding {obj} (holding {ctx.robot.held})")
+    fail = _in_reach(ctx, r) or _receptacle_ready(ctx, r)
+    if fail is not None:
+        return fail
+    return _place_inside(ctx, obj, r)
+
+
+def place_next_to_inside(ctx: ExecutionContext, agent: str, obj: str, ref: str, r: str) -> SkillResult:
+    """Put the held `obj` into `r` on a free spot within NEXT_TO_M of `ref`, which must be in `r` already.
+
+    On success `(obj, ref, r)` is recorded in `World.next_to` (the extractor keeps it while
+    both stay in `r` close together); an object that rolled away from `ref` fails.
+    """
+    world = ctx.world
+    if ctx.robot.held != obj:
+        return SkillResult(False, f"not holding {obj} (holding {ctx.robot.held})")
+    fail = _in_reach(ctx, r) or _receptacle_ready(ctx, r)
+    if fail is not None:
+        return fail
+    if not any(lk.parent == r and lk.child == ref and lk.kind == "in" for lk in extract_scene_graph(world).links):
+        return SkillResult(False, f"{ref} is not in {r}")
+    res = _place_inside(ctx, obj, r, near=ref)
+    if not res.ok:
+        return res
+    gap = footprint_gap(_aabb(ctx, obj), _aabb(ctx, ref))
+    if gap > NEXT_TO_M:
+        return SkillResult(False, f"{obj} came to rest {gap:.2f} m from {ref} (next to needs <= {NEXT_TO_M} m)",
+                           res.sim_time_s, res.steps)
+    world.next_to.add((obj, ref, r))
+    return res
 
 
 # ---------------------------------------------------------------------- open and close
@@ -639,6 +806,8 @@ SKILLS: dict[str, Skill] = {
     "place_on_surface": place_on_surface,
     "place_next_to_surface": place_next_to_surface,
     "pick_from_receptacle": pick_from_receptacle,
+    "place_in_receptacle": place_in_receptacle,
+    "place_next_to_inside": place_next_to_inside,
     "open": open_,
     "close": close,
     "power_on": power_on,
@@ -646,5 +815,6 @@ SKILLS: dict[str, Skill] = {
 }
 
 __all__ = ["ARM_STANDOFF", "MANIP_RANGE", "SKILLS", "close", "distance_to", "free_spots", "in_contact",
-           "navigate", "open_", "pick_from_surface", "place_next_to_surface", "place_on_surface", "power_off",
+           "navigate", "open_", "pick_from_surface", "place_in_receptacle", "place_next_to_inside",
+           "place_next_to_surface", "place_on_surface", "power_off",
            "power_on", "surface_top"]

@@ -255,9 +255,74 @@ def test_power_failures(ctx: ExecutionContext) -> None:
     assert "is_powered_on" not in world.states["coffee_table_9"]
 
 
-def test_unimplemented_action_is_reported(ctx: ExecutionContext) -> None:
-    res = act(ctx, "(place_in_receptacle agent_0 book_16 nightstand_11)")
-    assert not res.ok and res.reason == "no skill for action place_in_receptacle"
+def test_unknown_action_is_reported(ctx: ExecutionContext) -> None:
+    res = act(ctx, "(teleport agent_0 book_16 nightstand_11)")
+    assert not res.ok and res.reason == "no skill for action teleport"
+
+
+# ---------------------------------------------------------------------- placing inside
+MUG_TO_FRIDGE = ["(navigate agent_0 bedroom_3 mug_12)", "(pick_from_surface agent_0 mug_12 kitchen_counter_4)",
+                 "(navigate agent_0 mug_12 refrigerator_5)"]
+
+
+def test_place_in_receptacle_puts_the_mug_in_the_fridge(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    # open needs a free hand: the plan opens first, then fetches the mug
+    plan = ["(navigate agent_0 bedroom_3 refrigerator_5)", "(open agent_0 refrigerator_5)",
+            "(navigate agent_0 refrigerator_5 mug_12)", "(pick_from_surface agent_0 mug_12 kitchen_counter_4)",
+            "(navigate agent_0 mug_12 refrigerator_5)", "(place_in_receptacle agent_0 mug_12 refrigerator_5)"]
+    report = execute_plan(ctx, [GroundAction.parse(s) for s in plan])
+    bad = [r for r in report.records if not (r.ok and r.check_ok)]
+    assert not bad, bad
+    assert ctx.robot.held is None and constraints(world) == 0
+    assert inside_cavity(ctx, "mug_12", "refrigerator_5") and inside_cavity(ctx, "milk_carton_14", "refrigerator_5")
+    assert not in_contact(ctx, "mug_12", "kitchen_counter_4")
+    assert ("item_in_receptacle", "mug_12", "refrigerator_5") in observe(ctx).atoms
+    assert ctx.robot.collision() is None
+
+
+def test_place_in_a_closed_receptacle_fails_and_keeps_holding(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    assert execute_plan(ctx, [GroundAction.parse(s) for s in MUG_TO_FRIDGE]).completed
+    res = act(ctx, "(place_in_receptacle agent_0 mug_12 refrigerator_5)")
+    assert not res.ok and res.reason == "refrigerator_5 is closed"
+    assert ctx.robot.held == "mug_12" and constraints(world) == 1
+    assert world.door_angle("refrigerator_5") == pytest.approx(0.0, abs=0.03)
+    assert not inside_cavity(ctx, "mug_12", "refrigerator_5")
+
+
+def test_place_in_something_without_a_cavity_or_not_held_fails(ctx: ExecutionContext) -> None:
+    assert execute_plan(ctx, [GroundAction.parse(s) for s in MUG_TO_FRIDGE[:2]]).completed
+    res = act(ctx, "(place_in_receptacle agent_0 mug_12 kitchen_counter_4)")
+    assert not res.ok and res.reason == "kitchen_counter_4 is not a receptacle (it has no cavity)"
+    res = act(ctx, "(place_in_receptacle agent_0 book_16 kitchen_counter_4)")
+    assert not res.ok and res.reason.startswith("not holding book_16")
+    assert ctx.robot.held == "mug_12" and constraints(ctx.world) == 1
+
+
+def test_place_next_to_inside_records_the_relation(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    plan = [*BOOK_PICK, "(navigate agent_0 book_16 nightstand_11)",
+            "(place_next_to_inside agent_0 book_16 reading_glasses_18 nightstand_11)"]
+    report = execute_plan(ctx, [GroundAction.parse(s) for s in plan])
+    bad = [r for r in report.records if not (r.ok and r.check_ok)]
+    assert not bad, bad
+    assert ctx.robot.held is None and constraints(world) == 0
+    assert inside_cavity(ctx, "book_16", "nightstand_11")
+    assert footprint_gap(world_aabb(world, "book_16"), world_aabb(world, "reading_glasses_18")) <= NEXT_TO_M
+    assert ("next_to", "book_16", "reading_glasses_18", "nightstand_11") in observe(ctx).atoms
+
+
+def test_place_next_to_inside_a_ref_elsewhere_fails(ctx: ExecutionContext) -> None:
+    assert execute_plan(ctx, [GroundAction.parse(s) for s in BOOK_PICK]).completed
+    go(ctx, "nightstand_11")
+    res = act(ctx, "(place_next_to_inside agent_0 book_16 milk_carton_14 nightstand_11)")
+    assert not res.ok and res.reason == "milk_carton_14 is not in nightstand_11"
+    assert ctx.robot.held == "book_16" and constraints(ctx.world) == 1
+
+
+def world_aabb(world: World, name: str):
+    return p.getAABB(world.bodies[name], physicsClientId=world.client)
 
 
 # ---------------------------------------------------------------------- check and executor
