@@ -89,11 +89,12 @@ def state_from_scene(graph: SceneGraph, domain: Domain | None = None) -> Symboli
             atoms.add(("item_in_receptacle", link.child, link.parent))
     for agent in graph.agents:
         atoms.add(("agent_at", agent.name, agent.location))
-        atoms.add(("holding", agent.name, agent.holding) if agent.holding else ("handempty", agent.name))
+        atoms.update(("holding", agent.name, h) for h in agent.held)
+        if not agent.held:
+            atoms.add(("handempty", agent.name))
     for person in graph.persons:
         atoms.add(("person_at", person.name, person.location))
-        if person.holding:
-            atoms.add(("p_holding", person.name, person.holding))
+        atoms.update(("p_holding", person.name, h) for h in person.held)
     return SymbolicState(objects=types, atoms=frozenset(atoms))
 
 

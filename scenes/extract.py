@@ -90,7 +90,7 @@ def extract_next_to(world: World, graph: SceneGraph | None = None) -> set[tuple[
         return set()
     graph = graph if graph is not None else extract_scene_graph(world)
     parent = {link.child: (link.parent, link.kind) for link in graph.links}
-    held = {a.holding for a in (*world.agents, *world.persons) if a.holding}
+    held = {h for a in (*world.agents, *world.persons) for h in a.held}
     cid = world.client
     true = set()
     for o, ref, s in world.next_to:
@@ -163,7 +163,7 @@ def _object_links(world: World, contacts: tuple) -> list[Link]:
                 acc[0] += 1
                 acc[1] += force
     containers = _containers(world)
-    held = {a.holding for a in (*world.agents, *world.persons) if a.holding}
+    held = {h for a in (*world.agents, *world.persons) for h in a.held}
     links = []
     for n in objects:
         if n in held:
@@ -263,8 +263,8 @@ def diff_scene_graphs(expected: SceneGraph, actual: SceneGraph) -> list[str]:
             if isinstance(e, Actor) and isinstance(other, Actor):
                 if e.location != other.location:
                     out.append(f"{e.name}.location: expected {e.location}, got {other.location}")
-                if e.holding != other.holding:
-                    out.append(f"{e.name}.holding: expected {e.holding}, got {other.holding}")
+                if e.held != other.held:
+                    out.append(f"{e.name}.held: expected {list(e.held)}, got {list(other.held)}")
             continue
         if e.type != other.type:
             out.append(f"{e.name}.type: expected {e.type}, got {other.type}")

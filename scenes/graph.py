@@ -117,24 +117,27 @@ class Entity:
 
 @dataclass
 class Actor:
-    """The agent or the person: placed by `location`, holding at most one object.
+    """The agent or the person: placed by `location`, with the objects in its hands.
 
-    `holding` is the JSON key `object_in_hand`. Real data sometimes has
+    `held` is the JSON key `object_in_hand`: a name in the paper's data, and a list of
+    names when a person has been handed several things (the domain's `p_holding` allows
+    that; the robot has one hand, which the validator enforces). Real data sometimes has
     `"object_in_hand": null` and sometimes no such key; `key_order` remembers which, so
     the round trip is exact.
     """
 
     name: str
     location: str
-    holding: str | None = None
+    held: tuple[str, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)
     key_order: tuple[str, ...] | None = field(default=None, repr=False, compare=False)
 
     def to_dict(self) -> dict[str, Any]:
         """The actor as JSON data; `object_in_hand` is written when set or when it was read."""
         fields: dict[str, Any] = {"name": self.name, "location": self.location}
-        if self.holding is not None or "object_in_hand" in (self.key_order or ()):
-            fields["object_in_hand"] = self.holding
+        if self.held or "object_in_hand" in (self.key_order or ()):
+            fields["object_in_hand"] = (None if not self.held else self.held[0] if len(self.held) == 1
+                                        else list(self.held))
         return _assemble(fields, self.extra, self.key_order, _ACTOR_KEYS, _ACTOR_KEYS)
 
 
@@ -379,10 +382,18 @@ def _parse_actor(raw: Any, where: str, problems: list[str]) -> Actor | None:
         problems.append(f"{where} has no 'location'")
     elif not ok:
         problems.append(f"{where}: 'location' must be a string, got {json_type(location)}")
-    ok = _parse_optional_str(raw, "object_in_hand", where, problems) and ok
+    in_hand = raw.get("object_in_hand")
+    if isinstance(in_hand, list) and in_hand and all(isinstance(h, str) for h in in_hand):
+        held = tuple(in_hand)
+    elif in_hand is None or isinstance(in_hand, str):
+        held = () if in_hand is None else (in_hand,)
+    else:
+        problems.append(f"{where}: 'object_in_hand' must be a name, a non-empty list of names or null, "
+                        f"got {json_type(in_hand)}")
+        ok = False
     if name is None or not ok:
         return None
-    return Actor(name=name, location=location, holding=raw.get("object_in_hand"),
+    return Actor(name=name, location=location, held=held,
                  extra={k: copy.deepcopy(v) for k, v in raw.items() if k not in _ACTOR_KEYS},
                  key_order=tuple(raw.keys()))
 

@@ -160,7 +160,7 @@ class _Sizer:
         self.graph = graph
         self.report = report
         self.nodes: dict[str, _Node] = {}
-        held = {a.holding for a in (*graph.agents, *graph.persons) if a.holding}
+        held = {h for a in (*graph.agents, *graph.persons) for h in a.held}
         frontier = list(held)
         while frontier:   # whatever sits on or in a held thing travels with it
             for link in graph.children(frontier.pop()):

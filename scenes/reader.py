@@ -211,7 +211,7 @@ def _rename_duplicates(graph: SceneGraph, report: list[Normalisation], errors: l
     taken = set(graph.names())
     next_number = max((_trailing_number(n) for n in taken), default=0) + 1
     name_counts = Counter(graph.names())
-    held_or_location = {a.holding for a in (*graph.agents, *graph.persons)} | {
+    held_or_location = {h for a in (*graph.agents, *graph.persons) for h in a.held} | {
         a.location for a in (*graph.agents, *graph.persons)}
     parents = {link.parent for link in graph.links}
     for section, items in (("furnitures", graph.furnitures), ("objects", graph.objects)):

@@ -114,7 +114,7 @@ def _parents_of(graph: SceneGraph) -> dict[str, list[Link]]:
 def _check_parents(graph: SceneGraph) -> list[str]:
     problems = []
     parents = _parents_of(graph)
-    held = {a.holding for a in (*graph.agents, *graph.persons) if a.holding}
+    held = {h for a in (*graph.agents, *graph.persons) for h in a.held}
     for child, links in parents.items():
         if len(links) > 1:
             where = ", ".join(f"{link.kind} {link.parent}" for link in links)
@@ -191,17 +191,19 @@ def _check_actors(graph: SceneGraph) -> list[str]:
         elif where in _ACTORS:
             problems.append(f"{category} {actor.name}: location {actor.location} is an actor; "
                             "it must be a room, furniture or object")
-        if actor.holding is None:
-            continue
-        holders.setdefault(actor.holding, []).append(actor.name)
-        held = graph.category(actor.holding)
-        if held is None:
-            problems.append(f"{category} {actor.name} holds {actor.holding}, which does not exist")
-        elif held != "object":
-            problems.append(f"{category} {actor.name} holds {held} {actor.holding}; only objects can be held")
-        for link in parents.get(actor.holding, ()):
-            problems.append(f"object {actor.holding} is held by {actor.name} but is also "
-                            f"{link.kind} {link.parent} (link {link}); a held object is nowhere else")
+        if category == "agent" and len(actor.held) > 1:
+            problems.append(f"agent {actor.name} holds {len(actor.held)} objects ({', '.join(actor.held)}); "
+                            "the robot has one hand")
+        for obj in actor.held:
+            holders.setdefault(obj, []).append(actor.name)
+            held = graph.category(obj)
+            if held is None:
+                problems.append(f"{category} {actor.name} holds {obj}, which does not exist")
+            elif held != "object":
+                problems.append(f"{category} {actor.name} holds {held} {obj}; only objects can be held")
+            for link in parents.get(obj, ()):
+                problems.append(f"object {obj} is held by {actor.name} but is also "
+                                f"{link.kind} {link.parent} (link {link}); a held object is nowhere else")
     for name, who in holders.items():
         if len(who) > 1:
             problems.append(f"object {name} is held by {len(who)} actors at once ({', '.join(who)})")

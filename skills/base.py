@@ -62,7 +62,7 @@ class ExecutionContext:
         agent = self.agent
         if action is not None and action.name == "navigate" and len(action.args) == 3:
             agent.location = action.args[2]
-        agent.holding = self.robot.held
+        agent.held = () if self.robot.held is None else (self.robot.held,)
 
 
 __all__ = ["ExecutionContext", "SkillResult"]

@@ -14,7 +14,8 @@ Two skills change the geometry:
   at the person's spawn point, registered in `World.bodies`, so navigation and the reach
   check treat the person like any other target) and hands the object over by moving it to
   the person's "hand" and fixing it there with a constraint to that body. The person's
-  record gets `holding`, which is what makes the extractor drop the object's on/in link.
+  record gets the object in `held` (a person may hold several, side by side), which is
+  what makes the extractor drop the object's on/in link.
 * `move_furniture_to_room` / `move_device_to_room` teleport a static body (with everything
   on or in it) to a collision-free floor spot of the target room. The layout plan of the
   piece is moved too (body, cavity, door hinge, room), because navigation, spawn points
@@ -298,23 +299,27 @@ def ensure_person_body(ctx: ExecutionContext, person: str) -> int:
     return body
 
 
-def person_grasp(ctx: ExecutionContext, person: str) -> int | None:
-    """The id of the fixed constraint holding an object at `person`'s hand, or None."""
+def person_grasps(ctx: ExecutionContext, person: str) -> dict[str, int]:
+    """The fixed constraints holding objects at `person`'s hands: object name -> constraint id."""
     world, cid = ctx.world, ctx.world.client
     body = world.bodies.get(person)
     if body is None:
-        return None
+        return {}
+    out = {}
     for i in range(p.getNumConstraints(physicsClientId=cid)):
         uid = p.getConstraintUniqueId(i, physicsClientId=cid)
-        if p.getConstraintInfo(uid, physicsClientId=cid)[0] == body:
-            return uid
-    return None
+        info = p.getConstraintInfo(uid, physicsClientId=cid)
+        if info[0] == body and info[2] in world.names:
+            out[world.names[info[2]]] = uid
+    return out
 
 
-def _hand_pose(ctx: ExecutionContext, person_body: int, obj: str) -> Vec3 | None:
+def _hand_pose(ctx: ExecutionContext, person_body: int, obj: str, already: tuple[str, ...]) -> Vec3 | None:
     """A point beside the person, towards the robot, where `obj` overlaps nothing static and clears the robot.
 
-    The object's current pose is probed and then restored (it is still in the robot's hand).
+    What the person `already` holds is in the way too: a second thing handed over goes
+    beside the first. The object's current pose is probed and then restored (it is still
+    in the robot's hand).
     """
     world, cid = ctx.world, ctx.world.client
     body = world.bodies[obj]
@@ -324,7 +329,7 @@ def _hand_pose(ctx: ExecutionContext, person_body: int, obj: str) -> Vec3 | None
     (px, py, _), _ = p.getBasePositionAndOrientation(person_body, physicsClientId=cid)
     rx, ry, _ = ctx.robot.pose()
     heading = math.atan2(ry - py, rx - px)
-    statics = static_bodies(world, exclude=(body, person_body))
+    statics = static_bodies(world, exclude=(body, person_body)) + [world.bodies[h] for h in already]
     reach = PERSON_RADIUS + HAND_GAP_M + half_diag
     try:
         for delta in HAND_ANGLES:
@@ -358,8 +363,6 @@ def hand_over_to_person(ctx: ExecutionContext, agent: str, person: str, obj: str
     fail = _holding(ctx, obj)
     if fail is not None:
         return fail
-    if record.holding is not None:
-        return SkillResult(False, f"{person} already holds {record.holding}")
     try:
         person_body = ensure_person_body(ctx, person)
     except ValueError as err:
@@ -367,9 +370,10 @@ def hand_over_to_person(ctx: ExecutionContext, agent: str, person: str, obj: str
     d = distance_to(ctx, person)
     if d > MANIP_RANGE:
         return SkillResult(False, f"{person} is out of reach ({d:.2f} m from the robot, needs <= {MANIP_RANGE} m)")
-    hand = _hand_pose(ctx, person_body, obj)
+    hand = _hand_pose(ctx, person_body, obj, record.held)
     if hand is None:
-        return SkillResult(False, f"no free spot at {person}'s hand for {obj}")
+        holding = f" (holding {', '.join(record.held)})" if record.held else ""
+        return SkillResult(False, f"no free spot at {person}'s hands for {obj}{holding}")
     body = world.bodies[obj]
     _, orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
     robot.release()
@@ -386,7 +390,9 @@ def hand_over_to_person(ctx: ExecutionContext, agent: str, person: str, obj: str
                              childFramePosition=(0.0, 0.0, 0.0), parentFrameOrientation=orn,
                              physicsClientId=cid)
     p.changeConstraint(uid, maxForce=CONSTRAINT_FORCE, physicsClientId=cid)
-    record.holding = obj
+    for other in record.held:   # things in the person's arms do not push each other away
+        p.setCollisionFilterPair(world.bodies[other], body, -1, -1, 0, physicsClientId=cid)
+    record.held = (*record.held, obj)
     return SkillResult(True, "")
 
 
@@ -560,4 +566,4 @@ HOUSEHOLD_SKILLS: dict[str, Skill] = {
 __all__ = ["HOUSEHOLD_SKILLS", "PERSON_HEIGHT", "PERSON_RADIUS", "clean_furniture", "clean_item",
            "clean_item_with_faucet", "clean_room_floor", "dispense_from_device", "ensure_person_body",
            "fill_device_with_water", "fill_from_faucet", "hand_over_to_person", "light_on",
-           "move_device_to_room", "move_furniture_to_room", "person_grasp", "pour", "pour_into"]
+           "move_device_to_room", "move_furniture_to_room", "person_grasps", "pour", "pour_into"]

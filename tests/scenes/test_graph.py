@@ -57,11 +57,19 @@ def test_round_trip_of_a_graph_without_some_sections(data):
 
 def test_set_values_are_written_even_when_the_key_was_absent():
     graph = SceneGraph.from_dict(quirky_dict())
-    graph.persons[0].holding = "mug_5"
+    graph.persons[0].held = ("mug_5",)
     graph.furnitures[1].states["is_clean"] = True
     out = graph.to_dict()
     assert out["person"][0] == {"name": "person_0", "location": "kitchen_1", "object_in_hand": "mug_5"}
     assert out["furnitures"][1] == {"name": "table_3", "type": None, "states": {"is_clean": True}}
+
+
+def test_a_person_holding_several_objects_round_trips_as_a_list():
+    graph = SceneGraph.from_dict(quirky_dict())
+    graph.persons[0].held = ("mug_5", "cup_3")
+    out = graph.to_dict()
+    assert out["person"][0]["object_in_hand"] == ["mug_5", "cup_3"]
+    assert SceneGraph.from_dict(out).persons[0].held == ("mug_5", "cup_3")
 
 
 def test_graph_built_in_code_writes_all_sections_and_reads_back_equal():
@@ -69,8 +77,8 @@ def test_graph_built_in_code_writes_all_sections_and_reads_back_equal():
         rooms=[Entity("kitchen_1", states={"is_clean": True})],
         furnitures=[Entity("table_2", "table")],
         objects=[Entity("cup_3", "cup", {"is_clean": False})],
-        agents=[Actor("agent_0", "kitchen_1", holding=None)],
-        persons=[Actor("person_0", "kitchen_1", holding="cup_3")],
+        agents=[Actor("agent_0", "kitchen_1", held=())],
+        persons=[Actor("person_0", "kitchen_1", held=("cup_3",))],
         links=[Link("kitchen_1", "table_2", "in")],
     )
     out = graph.to_dict()
@@ -129,7 +137,7 @@ def test_from_dict_lists_every_structural_problem():
         "furnitures[5] (lamp_3): 'type' must be a string or null, got number",
         "agent[0] (agent_0) has no 'location'",
         "agent[1] (agent_1): 'location' must be a string, got number",
-        "agent[1] (agent_1): 'object_in_hand' must be a string or null, got number",
+        "agent[1] (agent_1): 'object_in_hand' must be a name, a non-empty list of names or null, got number",
         "'person' must be an array, got string",
         'links[0] must be an array of 3 strings [parent, child, kind], got ["a", "b"]',
         'links[1] must be an array of 3 strings [parent, child, kind], got ["a", "b", 3]',

@@ -34,7 +34,7 @@ def layouts(tgpo_demo_dir: Path) -> list[tuple[str, SceneGraph, HouseLayout]]:
 
 
 def _held(graph: SceneGraph) -> set[str]:
-    held = {a.holding for a in (*graph.agents, *graph.persons) if a.holding}
+    held = {h for a in (*graph.agents, *graph.persons) for h in a.held}
     todo = list(held)
     while todo:
         for link in graph.children(todo.pop()):
@@ -187,7 +187,7 @@ def _toy_graph() -> SceneGraph:
         objects=[Entity(f"pillow_{i}", "throw_pillow") for i in range(10, 25)]
         + [Entity("vase_30", "vase"), Entity("plant_31", "potted_plant"), Entity("milk_32", "milk_carton"),
            Entity("bowl_33", "bowl"), Entity("apple_34", "apple"), Entity("cup_35", "cup")],
-        agents=[Actor("agent_0", "couch_4", "cup_35")],
+        agents=[Actor("agent_0", "couch_4", ("cup_35",))],
         links=[Link("kitchen_1", "machine_3", "in"), Link("kitchen_1", "fridge_5", "in"),
                Link("hallway_2", "couch_4", "in")]
         + [Link("couch_4", f"pillow_{i}", "on") for i in range(10, 25)]
@@ -222,3 +222,93 @@ def test_catalog_lookup_order():
     assert lookup("round_table", "furniture").match == "head"
     assert lookup("flux_capacitor", "furniture").default
     assert lookup("microwave", "object").spec.shape == "box"
+
+
+# ---------------------------------------------------------------------- reach: packing from the accessible edges
+def _edges(lay: HouseLayout, name: str) -> list[float]:
+    """The y of the sides of `name` that the robot comes from: a wall piece's front, a free one's front and back."""
+    f = lay.furniture[name]
+    b, room = f.body, next(r for r in lay.rooms if r.name == f.room)
+    if not f.against_wall:
+        return [b.y - b.hy, b.y + b.hy]
+    back_south = (b.y - b.hy) - room.y0 < room.y1 - (b.y + b.hy)
+    return [b.y + b.hy] if back_south else [b.y - b.hy]
+
+
+def _cavity_front(lay: HouseLayout, name: str) -> tuple[float, float]:
+    """(y of the cavity's open face, y of its back face) of furniture `name`."""
+    f = lay.furniture[name]
+    c, b = f.cavity, f.body
+    assert c is not None
+    return (c.y + c.hy, c.y - c.hy) if abs((c.y + c.hy) - (b.y + b.hy)) < 1e-9 else (c.y - c.hy, c.y + c.hy)
+
+
+def _reach_graph() -> SceneGraph:
+    small = ["book", "mug", "apple", "remote_control", "plate", "cup"]
+    objects, links = [], []
+    k = 100
+
+    def add(parent: str, types: list[str], kind: str) -> None:
+        nonlocal k
+        for t in types:
+            objects.append(Entity(f"{t}_{k}", t))
+            links.append(Link(parent, f"{t}_{k}", kind))
+            k += 1
+
+    add("bed_1", small * 3, "on")                  # a south-band bed
+    add("bed_2", small * 2 + ["pillow"] * 2, "on")  # a north-band bed
+    add("dining_table_3", small * 4, "on")         # free-standing: reached from front and back
+    add("kitchen_cabinet_4", ["mug", "cup", "apple", "book", "remote_control", "plate"], "in")
+    add("kitchen_cabinet_5", ["pillow", "mug", "cup", "apple", "remote_control"], "in")
+    return SceneGraph(
+        rooms=[Entity("bedroom_1"), Entity("kitchen_2")],
+        furnitures=[Entity("bed_1", "bed"), Entity("bed_2", "bed"), Entity("dining_table_3", "dining_table"),
+                    Entity("kitchen_cabinet_4", "kitchen_cabinet", {"can_be_opened": True, "is_open": False}),
+                    Entity("kitchen_cabinet_5", "kitchen_cabinet", {"can_be_opened": True, "is_open": False})],
+        objects=objects,
+        agents=[Actor("agent_0", "bedroom_1")],
+        links=[Link("bedroom_1", "bed_1", "in"), Link("bedroom_1", "bed_2", "in"),
+               Link("kitchen_2", "dining_table_3", "in"), Link("kitchen_2", "kitchen_cabinet_4", "in"),
+               Link("kitchen_2", "kitchen_cabinet_5", "in"), *links],
+    )
+
+
+def test_objects_on_furniture_lie_near_an_accessible_edge():
+    lay = plan_layout(_reach_graph())
+    fronts = set()
+    for name in ("bed_1", "bed_2", "dining_table_3"):
+        b, edges = lay.furniture[name].body, _edges(lay, name)
+        fronts |= {round(e - b.y, 9) for e in edges}
+        on = [o for o in lay.objects.values() if o.parent == name]
+        assert len(on) >= 14
+        for o in on:
+            assert min(abs(o.body.y - e) for e in edges) <= 0.5 + TOL, (name, o.name, o.body.y, edges)
+    assert {1.0, -1.0} <= fronts     # both bands are covered: the packing is mirrored for a north-facing piece
+    # a free-standing table is packed from both of its edges, the rest in the middle stays free
+    ys = [o.body.y - lay.furniture["dining_table_3"].body.y for o in lay.objects.values()
+          if o.parent == "dining_table_3"]
+    assert min(ys) < 0 < max(ys)
+
+
+def test_cavity_objects_lie_by_the_opening_shallowest_first():
+    lay = plan_layout(_reach_graph())
+    for name in ("kitchen_cabinet_4", "kitchen_cabinet_5"):
+        front, back = _cavity_front(lay, name)
+        inside = {o.name: abs(o.body.y - front) for o in lay.objects.values() if o.parent == name}
+        depth = abs(front - back)
+        shallow = [n for n in inside if not n.startswith("pillow")]
+        assert all(inside[n] <= depth / 2 + TOL for n in shallow), (name, inside, depth)
+        for deep in set(inside) - set(shallow):   # a deep thing goes behind the shallow ones
+            assert all(inside[deep] > inside[n] for n in shallow), (name, inside)
+
+
+def test_plan_targets_are_packed_within_the_arms_reach(tgpo_demo_dir: Path):
+    """The objects the published plans pick lie by an accessible edge (they were in the middle of a bed before)."""
+    for scene, obj in (("scene_graph_4", "throw_blanket_12"), ("scene_graph_5", "pencil_case_10"),
+                       ("scene_graph_5", "sketchbook_9"), ("scene_graph_5", "headphones_11")):
+        lay = plan_layout(load_scene(tgpo_demo_dir / "scenes" / f"{scene}.json"))
+        o = lay.objects[obj]
+        assert min(abs(o.body.y - e) for e in _edges(lay, o.parent)) <= 0.5, (scene, obj)
+    lay = plan_layout(load_scene(tgpo_demo_dir / "scenes" / "scene_graph_3.json"))
+    front, back = _cavity_front(lay, "kitchen_cabinet_30")
+    assert abs(lay.objects["eggs_25"].body.y - front) <= abs(front - back) / 2

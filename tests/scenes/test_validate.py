@@ -135,6 +135,9 @@ CASES = {
     "held object also on furniture": (_set("person.0.object_in_hand", "cup_6"),
                                       ['object cup_6 is held by person_0 but is also on table_3 '
                                        '(link ["table_3", "cup_6", "on"]); a held object is nowhere else']),
+    "agent with two objects": (_both(_drop_links_to("cup_6"), _drop_links_to("milk_7"),
+                                     _set("agent.0.object_in_hand", ["cup_6", "milk_7"])),
+                               ["agent agent_0 holds 2 objects (cup_6, milk_7); the robot has one hand"]),
     "held by two actors": (_both(_drop_links_to("cup_6"), _set("agent.0.object_in_hand", "cup_6"),
                                  _set("person.0.object_in_hand", "cup_6")),
                            ["object cup_6 is held by 2 actors at once (agent_0, person_0)"]),

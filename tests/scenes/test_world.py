@@ -21,7 +21,7 @@ from scenes.geometry import UNASSIGNED_ROOM, Box, DoorPlan, FurniturePlan, House
 from scenes.graph import Link, SceneGraph
 from scenes.layout import plan_layout
 from scenes.reader import load_scene
-from scenes.world import World, box_contains, build_world
+from scenes.world import World, box_contains, build_world, furniture_family, furniture_rgba, object_rgba
 
 OPEN_ANGLE = -1.5
 
@@ -96,6 +96,28 @@ def test_hand_made_layout_builds_clean(world: World):
     assert world.states["mug_5"] == {"is_clean": False, "is_filled": False}
     assert world.states["cabinet_4"] == {"can_be_opened": True}
 
+
+
+def test_bodies_have_visual_shapes_matching_their_collision_geometry(world: World):
+    """Visuals (for the software renderer) mirror the collision boxes and carry the per-kind colour."""
+    cid = world.client
+    for name in ("table_2", "shelf_3", "mug_5", "plate_6", "book_7", "apple_8"):
+        vis = p.getVisualShapeData(world.body(name), physicsClientId=cid)
+        col = p.getCollisionShapeData(world.body(name), -1, physicsClientId=cid)
+        assert len(vis) == len(col) > 0, name
+        for v, c in zip(vis, col, strict=True):
+            assert v[2] == c[2], name                          # geometry type
+            assert v[3] == pytest.approx(c[3][:3], abs=1e-4), name       # dimensions
+            assert v[5] == pytest.approx(c[5], abs=1e-4), name           # frame position (carcass panels)
+    table = p.getVisualShapeData(world.body("table_2"), physicsClientId=cid)[0][7]
+    assert table == pytest.approx(furniture_rgba("table"))
+    assert p.getVisualShapeData(world.body("mug_5"), physicsClientId=cid)[0][7] == pytest.approx(object_rgba("mug"))
+    links = {v[1] for v in p.getVisualShapeData(world.body("cabinet_4"), physicsClientId=cid)}
+    assert links == {-1, 0}                                     # carcass panels and the door
+    assert p.getVisualShapeData(world.walls[0], physicsClientId=cid)
+    assert p.getVisualShapeData(world.floor, physicsClientId=cid)
+    assert object_rgba("mug") != object_rgba("plate")
+    assert furniture_family("kitchen_cabinet") == "storage" and furniture_family("dining_table") == "surface"
 
 def test_object_rests_on_its_support(world: World):
     (x, y, z), _ = world.pose("mug_5")
@@ -196,9 +218,9 @@ def test_next_to_needs_the_same_support_and_a_free_hand(world: World):
     _put(world, "apple_8", 1.15, 1, 0.79)
     world.step(120)
     world.next_to.add(("apple_8", "mug_5", "table_2"))
-    world.agents[0].holding = "apple_8"
+    world.agents[0].held = ("apple_8",)
     assert extract_next_to(world) == set() and world.next_to == set()
-    world.agents[0].holding = None
+    world.agents[0].held = ()
     world.next_to.add(("apple_8", "mug_5", "table_2"))
     _put(world, "mug_5", 3, 1, 0.56)               # onto the shelf, which is farther than NEXT_TO_M anyway
     world.step(120)
@@ -251,14 +273,14 @@ def test_diff_reports_missing_extra_links_states_and_actors():
     b.entity("plate_6").states["is_clean"] = False
     del b.entity("mug_5").states["is_filled"]
     b.entity("book_7").states["is_open"] = True
-    b.agents[0].holding = "mug_5"
+    b.agents[0].held = ("mug_5",)
     diff = diff_scene_graphs(a, b)
     assert "missing link: mug_5 on table_2" in diff
     assert "link changed: apple_8 expected on stool_9, got on shelf_3" in diff
     assert "plate_6.is_clean: expected True, got False" in diff
     assert "mug_5.is_filled: expected False, missing" in diff
     assert "book_7.is_open: not expected, got True" in diff
-    assert "agent_0.holding: expected None, got mug_5" in diff
+    assert "agent_0.held: expected [], got ['mug_5']" in diff
     assert len(diff) == 6
 
 

@@ -19,7 +19,7 @@ from skills.house import open_house
 #: index -> (actions that must succeed with checks ok, the blocker after them; None = the plan completes)
 PROGRESS: dict[int, tuple[int, str | None]] = {
     0: (12, None),
-    1: (12, "a second hand-over: the scene-graph format gives a person one object_in_hand"),
+    1: (18, None),
     2: (3, "eggs_25 packed at the back of a 1.07 m deep kitchen cabinet, out of the arm's reach"),
     3: (1, "throw_blanket_12 in the middle of a large bed, out of the arm's reach"),
     4: (8, "pencil_case_10 in the middle of a large bed, out of the arm's reach"),

@@ -20,7 +20,7 @@ from scenes.layout import spawn_point
 from skills.base import ExecutionContext, SkillResult
 from skills.check import check_transition, observe
 from skills.dispatch import run_action
-from skills.household import PERSON_RADIUS, ensure_person_body, person_grasp
+from skills.household import PERSON_RADIUS, ensure_person_body, person_grasps
 from skills.library import in_contact
 from skills.robot import static_bodies
 
@@ -234,7 +234,7 @@ def test_hand_over_to_person(ctx: ExecutionContext) -> None:
     hold(ctx, "mug_12", "kitchen_counter_4")
     res = act(ctx, "(hand_over_to_person agent_0 person_0 mug_12)")
     assert not res.ok and "person_0 is out of reach" in res.reason
-    assert ctx.robot.held == "mug_12" and world.persons[0].holding is None
+    assert ctx.robot.held == "mug_12" and world.persons[0].held == ()
     n = n_constraints(ctx)
     go(ctx, "person_0")
     checked(ctx, "(hand_over_to_person agent_0 person_0 mug_12)")
@@ -242,11 +242,12 @@ def test_hand_over_to_person(ctx: ExecutionContext) -> None:
     assert ensure_person_body(ctx, "person_0") == body          # created once
     (px, py, _), _ = p.getBasePositionAndOrientation(body, physicsClientId=world.client)
     assert (px, py) == pytest.approx(spawn_point(world.layout, world.graph, "person_0"))
-    assert ctx.robot.held is None and ctx.agent.holding is None
-    assert world.persons[0].holding == "mug_12"
+    assert ctx.robot.held is None and ctx.agent.held == ()
+    assert world.persons[0].held == ("mug_12",)
     assert n_constraints(ctx) == n            # the robot's grasp went, the person's came
-    uid = person_grasp(ctx, "person_0")
-    assert uid is not None
+    grasps = person_grasps(ctx, "person_0")
+    assert list(grasps) == ["mug_12"]
+    uid = grasps["mug_12"]
     info = p.getConstraintInfo(uid, physicsClientId=world.client)
     assert info[0] == body and info[2] == world.bodies["mug_12"] and info[4] == p.JOINT_FIXED
     at_hand = pos(ctx, "mug_12")
@@ -266,7 +267,27 @@ def test_hand_over_failures(ctx: ExecutionContext) -> None:
     assert not res.ok and "not holding mug_12" in res.reason
     res = act(ctx, "(hand_over_to_person agent_0 nobody_9 mug_12)")
     assert not res.ok and "not a person" in res.reason
-    assert ctx.world.persons[0].holding is None
+    assert ctx.world.persons[0].held == ()
+
+
+def test_a_person_can_be_handed_a_second_object(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    hold(ctx, "mug_12", "kitchen_counter_4")
+    go(ctx, "person_0")
+    checked(ctx, "(hand_over_to_person agent_0 person_0 mug_12)")
+    hold(ctx, "dish_sponge_17", "sink_6")
+    go(ctx, "person_0")
+    checked(ctx, "(hand_over_to_person agent_0 person_0 dish_sponge_17)")
+    assert world.persons[0].held == ("mug_12", "dish_sponge_17")
+    assert set(person_grasps(ctx, "person_0")) == {"mug_12", "dish_sponge_17"}
+    world.step(240)
+    mug, sponge = pos(ctx, "mug_12"), pos(ctx, "dish_sponge_17")
+    assert mug[2] == pytest.approx(1.0, abs=0.01) and sponge[2] == pytest.approx(1.0, abs=0.01)
+    lo_m, hi_m = p.getAABB(world.bodies["mug_12"], physicsClientId=world.client)
+    lo_s, hi_s = p.getAABB(world.bodies["dish_sponge_17"], physicsClientId=world.client)
+    assert any(hi_m[k] <= lo_s[k] + 1e-3 or hi_s[k] <= lo_m[k] + 1e-3 for k in (0, 1))   # side by side
+    atoms = observe(ctx).atoms
+    assert {("p_holding", "person_0", "mug_12"), ("p_holding", "person_0", "dish_sponge_17")} <= atoms
 
 
 def test_person_body_refuses_an_occupied_spawn_point(ctx: ExecutionContext) -> None:

@@ -91,7 +91,7 @@ def test_pick_from_surface_grasps_and_lifts(ctx: ExecutionContext) -> None:
     n = constraints(world)
     res = act(ctx, "(pick_from_surface agent_0 mug_12 kitchen_counter_4)")
     assert res.ok, res.reason
-    assert ctx.robot.held == "mug_12" and ctx.agent.holding == "mug_12"
+    assert ctx.robot.held == "mug_12" and ctx.agent.held == ("mug_12",)
     assert constraints(world) == n + 1
     info = p.getConstraintInfo(p.getConstraintUniqueId(n, physicsClientId=world.client), physicsClientId=world.client)
     assert info[0] == ctx.robot.arm and info[2] == world.bodies["mug_12"]
@@ -132,7 +132,7 @@ def test_place_on_surface_rests_on_the_support(ctx: ExecutionContext) -> None:
     go(ctx, "coffee_table_9")
     res = act(ctx, "(place_on_surface agent_0 mug_12 coffee_table_9)")
     assert res.ok, res.reason
-    assert ctx.robot.held is None and ctx.agent.holding is None
+    assert ctx.robot.held is None and ctx.agent.held == ()
     assert constraints(world) == n - 1
     assert in_contact(ctx, "mug_12", "coffee_table_9")
     lo, hi = p.getAABB(world.bodies["mug_12"], physicsClientId=world.client)
@@ -186,7 +186,7 @@ def test_place_next_to_surface_then_pick_again(ctx: ExecutionContext) -> None:
     n = constraints(world)
     go(ctx, "kitchen_counter_4")
     checked(ctx, "(place_next_to_surface agent_0 mug_12 coffee_maker_13 kitchen_counter_4)")
-    assert ctx.robot.held is None and ctx.agent.holding is None and constraints(world) == n - 1
+    assert ctx.robot.held is None and ctx.agent.held == () and constraints(world) == n - 1
     assert in_contact(ctx, "mug_12", "kitchen_counter_4")
     assert in_contact(ctx, "coffee_maker_13", "kitchen_counter_4")
     mug = p.getAABB(world.bodies["mug_12"], physicsClientId=cid)
