@@ -9,7 +9,7 @@ record in step with what the skill really did, so an observation after a skill i
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from scenes.graph import Actor
@@ -22,12 +22,16 @@ if TYPE_CHECKING:
 
 @dataclass
 class SkillResult:
-    """Outcome of one skill: success, why not, simulated seconds it took and physics steps taken."""
+    """Outcome of one skill: success, why not, simulated seconds it took and physics steps taken.
+
+    `path` is the planned (x, y) route of a navigation (what a recording draws); empty otherwise.
+    """
 
     ok: bool
     reason: str = ""
     sim_time_s: float = 0.0
     steps: int = 0
+    path: list[tuple[float, float]] = field(default_factory=list)
 
 
 @dataclass

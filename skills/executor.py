@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import random
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from planner.atoms import GroundAction
@@ -30,6 +31,11 @@ class ActionRecord:
     unexpected: list[str] = field(default_factory=list)
     sim_time_s: float = 0.0
     wall_s: float = 0.0
+    path: list[tuple[float, float]] = field(default_factory=list)
+
+
+#: Called after every step with its index in the plan, the action and its record (a recorder logs there).
+StepHook = Callable[[int, GroundAction, ActionRecord], None]
 
 
 @dataclass
@@ -43,37 +49,45 @@ class ExecutionReport:
 
 
 def execute_plan(ctx: ExecutionContext, plan: list[GroundAction], *, failure_prob: float = 0.0, seed: int = 0,
-                 simulator: Simulator | None = None) -> ExecutionReport:
+                 simulator: Simulator | None = None, rng: random.Random | None = None,
+                 on_step: StepHook | None = None) -> ExecutionReport:
     """Run `plan` in order, stopping at the first failed skill or failed transition check.
 
     `failure_prob` makes a step fail (reason "injected failure") before its skill runs,
-    drawn from a `random.Random(seed)`, to exercise the failure path reproducibly.
+    drawn from `rng` (default `random.Random(seed)`; an episode passes one generator to
+    all its sub-plans), to exercise the failure path reproducibly. `on_step` sees every
+    step after it ran, the failed one included.
     """
     sim = simulator or Simulator()
-    rng = random.Random(seed)
+    rng = rng or random.Random(seed)
     report = ExecutionReport()
-    for action in plan:
-        t0 = time.perf_counter()
-        if failure_prob > 0.0 and rng.random() < failure_prob:
-            report.records.append(ActionRecord(str(action), False, "injected failure", False,
-                                               wall_s=time.perf_counter() - t0))
-            return report
-        before = observe(ctx)
-        result = run_action(ctx, action)
-        if not result.ok:
-            report.records.append(ActionRecord(str(action), False, result.reason, False,
-                                               sim_time_s=result.sim_time_s, wall_s=time.perf_counter() - t0))
-            return report
-        report.executed += 1
-        after = observe(ctx)
-        check = check_transition(before, action, after, sim)
-        missing = [*check.missing, *([check.error] if check.error else [])]
-        report.records.append(ActionRecord(str(action), True, "", check.ok, missing, check.unexpected,
-                                           result.sim_time_s, time.perf_counter() - t0))
-        if not check.ok:
+    for index, action in enumerate(plan):
+        record = _run_step(ctx, action, sim, failure_prob > 0.0 and rng.random() < failure_prob)
+        report.records.append(record)
+        report.executed += record.ok
+        if on_step is not None:
+            on_step(index, action, record)
+        if not (record.ok and record.check_ok):
             return report
     report.completed = True
     return report
 
 
-__all__ = ["ActionRecord", "ExecutionReport", "execute_plan"]
+def _run_step(ctx: ExecutionContext, action: GroundAction, sim: Simulator, inject_failure: bool) -> ActionRecord:
+    """Observe, run the skill (or fail it on purpose), observe again and check the transition."""
+    t0 = time.perf_counter()
+    if inject_failure:
+        return ActionRecord(str(action), False, "injected failure", False, wall_s=time.perf_counter() - t0)
+    before = observe(ctx)
+    result = run_action(ctx, action)
+    if not result.ok:
+        return ActionRecord(str(action), False, result.reason, False, sim_time_s=result.sim_time_s,
+                            wall_s=time.perf_counter() - t0, path=result.path)
+    after = observe(ctx)
+    check = check_transition(before, action, after, sim)
+    missing = [*check.missing, *([check.error] if check.error else [])]
+    return ActionRecord(str(action), True, "", check.ok, missing, check.unexpected, result.sim_time_s,
+                        time.perf_counter() - t0, result.path)
+
+
+__all__ = ["ActionRecord", "ExecutionReport", "StepHook", "execute_plan"]

@@ -138,7 +138,7 @@ def navigate(ctx: ExecutionContext, agent: str, source: str, target: str) -> Ski
                 return SkillResult(False, res.reason, res.sim_time_s, res.steps)
     if res is None or not res.ok:
         res = navigation.navigate(ctx.world, ctx.robot, target)
-    return SkillResult(res.ok, res.reason, res.sim_time_s, res.steps)
+    return SkillResult(res.ok, res.reason, res.sim_time_s, res.steps, [(float(x), float(y)) for x, y in res.path])
 
 
 # ---------------------------------------------------------------------- pick and place
