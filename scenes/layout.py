@@ -14,7 +14,15 @@ How the house is laid out, and why:
   separated by an aisle at least `AISLE` wide, so a 0.6 m robot base reaches every piece
   from its front. Yaw is always 0: `w` runs along x, `d` along y.
 * **Objects** are packed on their support's top (shelf packing with `GAP` between
-  things) or on their container's cavity floor. A support too small for what it must hold
+  things) or on their container's cavity floor. On furniture the packing starts at the
+  edges the robot comes from and goes inward (`_edge_layout`), shallowest things first, so
+  that the arm (about 0.85 m from a shoulder that stands beside the piece) reaches them: a
+  wall piece's top is reached from its front, a free piece's from its front and its back
+  (rows alternate between the two, what is left over stays in the middle), a cavity through
+  its opening. Every object's centre stays within `REACH_M` of such an edge where the
+  piece's size allows; a free strip of up to `PLACE_MARGIN` is kept by the edge so a skill
+  can put something down within reach. An object's own top or inside stays centred. A
+  support too small for what it must hold
   is enlarged (furniture and objects alike) and the report says so; a single object on a
   smaller object (a plant on a vase) just rests centred on it, and a child more than
   twice its object support's size is shrunk (reported). Anything that carries children
@@ -76,6 +84,8 @@ SHRINK_RATIO = 2.0      # a child may be this many times its object support's si
 MIN_SHRINK = 0.25
 STEP = 0.05
 ROBOT_RADIUS = 0.35     # clearance radius used for spawn points
+REACH_M = 0.5           # furniture packing keeps an object's centre this near an accessible edge where it can
+PLACE_MARGIN = 0.25     # at most this free strip is left between an accessible edge and the first row
 
 HUB_WORDS = frozenset({"corridor", "hallway", "hall", "entryway", "entrance", "foyer", "staircase",
                        "stairs", "stairway", "landing", "lobby", "passage"})
@@ -129,14 +139,75 @@ def _shelf(items: list[tuple[str, float, float]], width: float) -> tuple[list[tu
     return out, y + row_d + GAP, used_w
 
 
-def _fit(items: list[tuple[str, float, float]], width: float, depth: float,
-         cap: float) -> tuple[float, float, list[tuple[str, float, float]]]:
+def _shelf_rows(packed: list[tuple[str, float, float]],
+                sizes: dict[str, tuple[float, float]]) -> list[list[tuple[str, float, float]]]:
+    """`_shelf`'s output split into its rows (items of a row share the row's min y), in packing order."""
+    rows: list[list[tuple[str, float, float]]] = []
+    y_prev = None
+    for name, cx, cy in packed:
+        y0 = cy - sizes[name][1] / 2
+        if y_prev is None or abs(y0 - y_prev) > 1e-9:
+            rows.append([])
+            y_prev = y0
+        rows[-1].append((name, cx, cy))
+    return rows
+
+
+def _edge_layout(packed: list[tuple[str, float, float]], sizes: dict[str, tuple[float, float]],
+                 w: float, used_w: float, depth: float, need_d: float,
+                 edges: int) -> list[tuple[str, float, float]]:
+    """The shelf rows of `packed` laid out from the accessible edges inward (offsets from the area's centre).
+
+    Local frame: +y is the front. With `edges` 1 the rows stack from the front edge
+    backwards (a wall piece's top, a cavity behind its opening); with 2 they alternate
+    between the front and the back edge (a free-standing piece, reached from both aisles),
+    so what is left over is in the middle, away from both. Inside a row an item touches the
+    row's edge side, so a shallow item lies as near the edge as the row allows. Each stack
+    keeps a margin of up to `PLACE_MARGIN` between the edge and its first row (a free strip
+    within the arm's reach, where a skill can put something down; the couch of plan 0 needs
+    it), but never so much that an item's centre moves past `REACH_M` from the edge.
+    """
+    rows = _shelf_rows(packed, sizes)
+    stacks: list[list[list[tuple[str, float, float]]]] = [[] for _ in range(edges)]
+    for i, row in enumerate(rows):
+        stacks[i % edges].append(row)
+    spare = max(0.0, depth - need_d)
+    used = [s for s in stacks if s]
+    dx = (w - used_w) / 2 - w / 2
+    out: list[tuple[str, float, float]] = []
+    for k, stack in enumerate(stacks):
+        sign = 1.0 if k == 0 else -1.0   # front (+y) stack, then the back stack
+        # each item's distance from the edge (no margin yet): the row starts after the rows before it
+        start, dist = GAP, []
+        for row in stack:
+            row_d = max(sizes[n][1] for n, _, _ in row)
+            dist.append([(n, cx, start + sizes[n][1] / 2) for n, cx, _ in row])
+            start += row_d + GAP
+        if not stack:
+            continue
+        deepest = max(e for row in dist for _, _, e in row)
+        margin = max(0.0, min(PLACE_MARGIN, spare / (len(used) + 1), REACH_M - deepest))
+        for row in dist:
+            out += [(n, cx + dx, sign * (depth / 2 - margin - e)) for n, cx, e in row]
+    return out
+
+
+def _fit(items: list[tuple[str, float, float]], width: float, depth: float, cap: float, edges: int = 0,
+         heights: dict[str, float] | None = None) -> tuple[float, float, list[tuple[str, float, float]]]:
     """The smallest (width, depth), grown from the given one, whose shelf packing holds `items`.
 
-    Width grows first (in STEP up to `cap`), then depth; the packing comes back centred
-    on the area (offsets from its centre).
+    Width grows first (in STEP up to `cap`), then depth; the packing comes back as offsets
+    from the area's centre. With `edges` 0 (an object's top or inside) the items are
+    packed deepest first and the packing is centred on the area; with 1 or 2 (furniture)
+    they are packed shallowest first (then lowest, from `heights`), and the rows are laid
+    out from the accessible edges inward (`_edge_layout`), so that the shallow, small
+    things lie nearest where the arm comes from.
     """
-    items = sorted(items, key=lambda it: (-it[2], -it[1], it[0]))
+    if edges:
+        hs = heights or {}
+        items = sorted(items, key=lambda it: (it[2], hs.get(it[0], 0.0), it[1], it[0]))
+    else:
+        items = sorted(items, key=lambda it: (-it[2], -it[1], it[0]))
     width = max(width, max(w for _, w, _ in items) + 2 * GAP)
     w = width
     while True:
@@ -145,6 +216,9 @@ def _fit(items: list[tuple[str, float, float]], width: float, depth: float,
             break
         w = min(w + STEP, max(cap, width))
     depth = max(depth, need_d)
+    if edges:
+        sizes = {n: (iw, idp) for n, iw, idp in items}
+        return w, depth, _edge_layout(packed, sizes, w, used_w, depth, need_d, edges)
     dx, dy = (w - used_w) / 2 - w / 2, (depth - need_d) / 2 - depth / 2
     return w, depth, [(n, cx + dx, cy + dy) for n, cx, cy in packed]
 
@@ -228,6 +302,12 @@ class _Sizer:
         env_w, env_d = node.w, node.d
         on_items = [(c, self.nodes[c].env_w, self.nodes[c].env_d) for c in node.on]
         in_items = [(c, self.nodes[c].env_w, self.nodes[c].env_d) for c in node.inn]
+        heights = {c: self.nodes[c].env_h for c in node.on + node.inn}
+        # accessible edges (see `_edge_layout`): a wall piece is reached from its front only, a free one
+        # from its front and back aisles, a cavity through its front; an object's packing stays centred
+        furniture = node.kind == "furniture"
+        on_edges = (1 if node.spec.placement == "wall" else 2) if furniture else 0
+        in_edges = 1 if furniture else 0
         for _ in range(6):
             changed = False
             if on_items:
@@ -236,12 +316,12 @@ class _Sizer:
                     node.on_pack = [(on_items[0][0], 0.0, 0.0)]
                     env_w, env_d = max(node.w, cw), max(node.d, cd)
                 else:
-                    w, d, packed = _fit(on_items, node.w, node.d, cap)
+                    w, d, packed = _fit(on_items, node.w, node.d, cap, on_edges, heights)
                     changed |= w > node.w + 1e-9 or d > node.d + 1e-9
                     node.w, node.d, node.on_pack = max(node.w, w), max(node.d, d), packed
             if in_items:
                 cw, cd, ch = node.cavity_dims()
-                w, d, packed = _fit(in_items, cw, cd, min(cap, MAX_CAVITY_W))
+                w, d, packed = _fit(in_items, cw, cd, min(cap, MAX_CAVITY_W), in_edges, heights)
                 need_h = max(self.nodes[c].env_h for c, _, _ in in_items) + GAP
                 dw, dd, dh = max(0.0, w - cw), max(0.0, d - cd), max(0.0, need_h - ch)
                 changed |= dw > 1e-9 or dd > 1e-9 or dh > 1e-9
@@ -433,10 +513,15 @@ def solid_boxes(layout: HouseLayout) -> list[tuple[str, Box]]:
 
 # ---------------------------------------------------------------------- the layout
 def _place_children(node: _Node, body: Box, nodes: dict[str, _Node], objects: dict[str, ObjectPlan],
-                    cavity: Box | None) -> None:
-    """Put `node`'s on-children on its top and in-children on its cavity floor, recursively."""
+                    cavity: Box | None, facing: int = 1) -> None:
+    """Put `node`'s on-children on its top and in-children on its cavity floor, recursively.
+
+    Packings are made with the front at +y; a piece that faces -y (the north band) gets
+    them mirrored, so that what was packed by the front edge lies by its front.
+    """
     for rel, pack, base in (("on", node.on_pack, None), ("in", node.in_pack, cavity)):
         for child_name, ox, oy in pack:
+            oy = facing * oy
             child = nodes[child_name]
             ref = body if base is None else base
             z0 = body.top if base is None else base.bottom
@@ -512,6 +597,7 @@ def plan_layout(graph: SceneGraph, *, seed: int = 0) -> HouseLayout:
         row[1:] = tail
 
     furniture: dict[str, FurniturePlan] = {}
+    facings: dict[str, int] = {}
     doorways: list[Doorway] = []
     plans: dict[str, RoomPlan] = {}
     y = 0.0
@@ -525,7 +611,7 @@ def plan_layout(graph: SceneGraph, *, seed: int = 0) -> HouseLayout:
             room = rooms[name]
             plan = RoomPlan(name, x, y, x + room.width, y + depth)
             plans[name] = plan
-            _place_room(room, plan, south_depth, nodes, furniture)
+            _place_room(room, plan, south_depth, nodes, furniture, facings)
             if prev is not None:
                 doorways.append(Doorway(prev.name, name, x, y + EDGE + south_depth + AISLE / 2, DOORWAY_W, "y"))
             prev = plan
@@ -540,7 +626,7 @@ def plan_layout(graph: SceneGraph, *, seed: int = 0) -> HouseLayout:
     objects: dict[str, ObjectPlan] = {}
     for name in furniture_names:
         fp = furniture[name]
-        _place_children(nodes[name], fp.body, nodes, objects, fp.cavity)
+        _place_children(nodes[name], fp.body, nodes, objects, fp.cavity, facings[name])
     ordered_objects = {o.name: objects[o.name] for o in graph.objects if o.name in objects}
     ordered_furniture = {n: furniture[n] for n in furniture_names}
     return HouseLayout(room_list, doorways, _walls(room_list, doorways), ordered_furniture, ordered_objects,
@@ -568,12 +654,13 @@ def _extent(rows: list[list[str]], rooms: dict[str, _Room], nodes: dict[str, _No
 
 
 def _place_room(room: _Room, plan: RoomPlan, south_depth: float, nodes: dict[str, _Node],
-                out: dict[str, FurniturePlan]) -> None:
+                out: dict[str, FurniturePlan], facings: dict[str, int]) -> None:
     """Place a room's bands: south wall (front +y), free rows (front +y), north wall (front -y)."""
     def run(names: list[str], y_back: float, facing: int, against: bool) -> None:
         x = plan.x0 + DOOR_COLUMN
         for n in names:
             out[n] = _furniture_plan(nodes[n], plan.name, x, y_back, facing, against)
+            facings[n] = facing
             x += nodes[n].w + FURN_GAP
 
     run(room.south, plan.y0 + EDGE, +1, True)

@@ -20,9 +20,9 @@ from skills.house import open_house
 PROGRESS: dict[int, tuple[int, str | None]] = {
     0: (12, None),
     1: (18, None),
-    2: (3, "eggs_25 packed at the back of a 1.07 m deep kitchen cabinet, out of the arm's reach"),
-    3: (1, "throw_blanket_12 in the middle of a large bed, out of the arm's reach"),
-    4: (8, "pencil_case_10 in the middle of a large bed, out of the arm's reach"),
+    2: (7, "kitchen_island_28's door swings into the robot's base, parked beside the hinge"),
+    3: (2, "the held throw_blanket_12 hits a wall on the way to sofa_20 (navigation ignores held objects)"),
+    4: (18, None),
 }
 
 
