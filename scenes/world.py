@@ -7,6 +7,10 @@ parents. It then lets the simulation run for `settle_s` seconds and reports anyt
 fell, slid, interpenetrates or floats, so that a bad layout is visible before a skill or
 the extractor trips over it.
 
+Every body also gets visual shapes of the same geometry as its collision shapes (walls and
+floor grey, furniture coloured by type family, objects by type), so that PyBullet's software
+renderer can draw the house in `p.DIRECT` (see viz/camera.py); visuals never affect physics.
+
 The physics state is the truth for geometry (where things are, what touches what, door
 angles); the *state store* (`World.states`) is the truth for everything physics cannot
 show (`is_clean`, `is_powered_on`, ...). `is_open` of a piece of furniture with a door is
@@ -16,10 +20,12 @@ drives the door changes the extracted graph without any bookkeeping.
 
 from __future__ import annotations
 
+import colorsys
 import contextlib
 import copy
 import math
 import time
+import zlib
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
@@ -48,6 +54,65 @@ DOOR_HOLD_TORQUE = 200.0
 MIN_PANEL_M = 1e-3
 
 _IDENTITY = (0.0, 0.0, 0.0, 1.0)
+
+# ---------------------------------------------------------------------- visual colours
+# Bodies get visual shapes of the same geometry as their collision shapes, so that PyBullet's
+# software renderer (ER_TINY_RENDERER, which works in p.DIRECT) shows them. Visuals never
+# touch physics: masses, collision shapes and behaviour are the same with or without them.
+
+RGBA = tuple[float, float, float, float]
+
+FLOOR_RGBA: RGBA = (0.80, 0.80, 0.80, 1.0)
+WALL_RGBA: RGBA = (0.45, 0.45, 0.47, 1.0)
+FLOOR_VISUAL_T = 0.01        # the floor's visual is a thin slab whose top is z = 0 (the collision is a plane)
+FLOOR_VISUAL_MARGIN = 1.0
+
+#: Furniture colour by type family: the first family with a word in the type wins.
+FURNITURE_FAMILIES: tuple[tuple[str, tuple[str, ...], RGBA], ...] = (
+    ("appliance", ("fridge", "refrigerator", "freezer", "microwave", "oven", "stove", "cooktop", "dishwasher",
+                   "washer", "dryer", "washing", "coffee", "toaster", "blender", "kettle", "heater", "radiator"),
+     (0.55, 0.63, 0.72, 1.0)),
+    ("sanitary", ("sink", "toilet", "bathtub", "tub", "shower", "faucet", "basin"), (0.92, 0.94, 0.97, 1.0)),
+    ("electronics", ("tv", "television", "monitor", "computer", "lamp", "light", "speaker", "console", "printer"),
+     (0.22, 0.22, 0.27, 1.0)),
+    ("bed", ("bed", "crib", "mattress"), (0.66, 0.46, 0.66, 1.0)),
+    ("seating", ("chair", "sofa", "couch", "stool", "bench", "armchair", "ottoman", "seat"), (0.33, 0.50, 0.72, 1.0)),
+    ("storage", ("cabinet", "shelf", "shelving", "wardrobe", "drawer", "closet", "dresser", "bookcase", "bookshelf",
+                 "cupboard", "pantry", "rack", "chest", "sideboard", "locker"), (0.52, 0.36, 0.21, 1.0)),
+    ("surface", ("table", "desk", "counter", "countertop", "island", "nightstand", "bar", "worktop"),
+     (0.80, 0.62, 0.40, 1.0)),
+)
+FURNITURE_DEFAULT_RGBA: RGBA = (0.62, 0.57, 0.47, 1.0)
+
+
+def furniture_family(type_name: str | None) -> str:
+    """The colour family of a furniture type ("storage", "surface", ...; "other" when none matches)."""
+    words = set((type_name or "").lower().replace("-", "_").replace(" ", "_").split("_"))
+    for family, keys, _ in FURNITURE_FAMILIES:
+        if words & set(keys):
+            return family
+    return "other"
+
+
+def furniture_rgba(type_name: str | None) -> RGBA:
+    """The visual colour of a furniture type, by its family."""
+    family = furniture_family(type_name)
+    return next((rgba for fam, _, rgba in FURNITURE_FAMILIES if fam == family), FURNITURE_DEFAULT_RGBA)
+
+
+def object_rgba(type_name: str | None) -> RGBA:
+    """A saturated colour per object type (stable across runs: a hue from the type's CRC32)."""
+    h = (zlib.crc32((type_name or "object").lower().encode()) % 360) / 360.0
+    r, g, b = colorsys.hsv_to_rgb(h, 0.8, 0.95)
+    return (r, g, b, 1.0)
+
+
+def shade(rgba: RGBA, factor: float) -> RGBA:
+    """`rgba` darkened (factor < 1) or lightened towards white (factor > 1)."""
+    if factor <= 1.0:
+        return (rgba[0] * factor, rgba[1] * factor, rgba[2] * factor, rgba[3])
+    t = min(factor - 1.0, 1.0)
+    return (rgba[0] + (1 - rgba[0]) * t, rgba[1] + (1 - rgba[1]) * t, rgba[2] + (1 - rgba[2]) * t, rgba[3])
 
 
 def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
@@ -163,6 +228,7 @@ class World:
     settle_report: list[str] = field(default_factory=list)  # what the settle check found (moved/penetration/floating)
     timings: Timings = field(default_factory=Timings)
     _shapes: dict[tuple[Any, ...], int] = field(default_factory=dict, repr=False)
+    _visuals: dict[tuple[Any, ...], int] = field(default_factory=dict, repr=False)
     _closed: bool = field(default=False, repr=False)
 
     # ------------------------------------------------------------------ lifecycle
@@ -224,12 +290,27 @@ class World:
             self._shapes[key] = shape
         return shape
 
-    def _static_box(self, box: Box, kind: str = "box") -> int:
+    def _visual(self, kind: str, half: tuple[float, float, float], rgba: RGBA,
+                frame: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> int:
+        """A visual shape matching `_shape(kind, half)` (offset by `frame`), shared between equal ones."""
+        key = (kind, *(round(h, 5) for h in half), *(round(c, 3) for c in rgba), *(round(f, 5) for f in frame))
+        shape = self._visuals.get(key)
+        if shape is None:
+            if kind == "cylinder":
+                shape = p.createVisualShape(p.GEOM_CYLINDER, radius=half[0], length=2 * half[2], rgbaColor=rgba,
+                                            visualFramePosition=frame, physicsClientId=self.client)
+            else:
+                shape = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=rgba, visualFramePosition=frame,
+                                            physicsClientId=self.client)
+            self._visuals[key] = shape
+        return shape
+
+    def _static_box(self, box: Box, kind: str = "box", rgba: RGBA = WALL_RGBA) -> int:
         half = (box.hx, box.hy, box.hz)
         if kind == "cylinder":
             half = (min(box.hx, box.hy), min(box.hx, box.hy), box.hz)
-        return p.createMultiBody(0.0, self._shape(kind, half), -1, (box.x, box.y, box.z), _yaw_quat(box.yaw),
-                                 physicsClientId=self.client)
+        return p.createMultiBody(0.0, self._shape(kind, half), self._visual(kind, half, rgba), (box.x, box.y, box.z),
+                                 _yaw_quat(box.yaw), physicsClientId=self.client)
 
     def _hollow(self, body: Box, cavity: Box) -> int:
         """A compound collision shape for a carcass around `cavity` (not shared: sizes differ)."""
@@ -239,14 +320,25 @@ class World:
             collisionFramePositions=[pl.pos for pl in panels],
             collisionFrameOrientations=[_IDENTITY] * len(panels), physicsClientId=self.client)
 
+    def _hollow_visual(self, body: Box, cavity: Box, rgba: RGBA) -> int:
+        """The visual twin of `_hollow`: the same panels, coloured `rgba`."""
+        panels = carcass_panels(body, cavity)
+        return p.createVisualShapeArray(
+            [p.GEOM_BOX] * len(panels), halfExtents=[pl.half for pl in panels],
+            visualFramePositions=[pl.pos for pl in panels],
+            visualFrameOrientations=[_IDENTITY] * len(panels), rgbaColors=[rgba] * len(panels),
+            physicsClientId=self.client)
+
     def _add_furniture(self, plan: FurniturePlan) -> int:
         b = plan.body
         if plan.door is not None:
             return self._add_articulated(plan)
+        rgba = furniture_rgba(plan.type)
         if plan.cavity is not None:
             shape = self._hollow(b, plan.cavity)
-            return p.createMultiBody(0.0, shape, -1, (b.x, b.y, b.z), _yaw_quat(b.yaw), physicsClientId=self.client)
-        return self._static_box(b, "cylinder" if plan.shape == "cylinder" else "box")
+            return p.createMultiBody(0.0, shape, self._hollow_visual(b, plan.cavity, rgba), (b.x, b.y, b.z),
+                                     _yaw_quat(b.yaw), physicsClientId=self.client)
+        return self._static_box(b, "cylinder" if plan.shape == "cylinder" else "box", rgba)
 
     def _add_articulated(self, plan: FurniturePlan) -> int:
         """Fixed carcass (hollow when there is a cavity) plus one door link on a revolute hinge.
@@ -259,16 +351,21 @@ class World:
         assert door is not None
         hollow = plan.cavity is not None
         base_shape = self._hollow(b, plan.cavity) if hollow else self._shape("box", (b.hx, b.hy, b.hz))
+        rgba = furniture_rgba(plan.type)
+        base_visual = (self._hollow_visual(b, plan.cavity, rgba) if plan.cavity is not None
+                       else self._visual("box", (b.hx, b.hy, b.hz), rgba))
         # The door stands on the furniture's bottom (as scenes.layout.door_box has it).
         door_z = b.bottom + door.height / 2
         hx_l, hy_l = _rotate(door.hinge_x - b.x, door.hinge_y - b.y, -b.yaw)
         door_shape = p.createCollisionShape(
             p.GEOM_BOX, halfExtents=(door.width / 2, door.thickness / 2, door.height / 2),
             collisionFramePosition=(door.width / 2, 0.0, 0.0), physicsClientId=self.client)
+        door_visual = self._visual("box", (door.width / 2, door.thickness / 2, door.height / 2), shade(rgba, 0.75),
+                                   frame=(door.width / 2, 0.0, 0.0))
         body = p.createMultiBody(
-            baseMass=0.0, baseCollisionShapeIndex=base_shape, baseVisualShapeIndex=-1,
+            baseMass=0.0, baseCollisionShapeIndex=base_shape, baseVisualShapeIndex=base_visual,
             basePosition=(b.x, b.y, b.z), baseOrientation=_yaw_quat(b.yaw),
-            linkMasses=[DOOR_MASS], linkCollisionShapeIndices=[door_shape], linkVisualShapeIndices=[-1],
+            linkMasses=[DOOR_MASS], linkCollisionShapeIndices=[door_shape], linkVisualShapeIndices=[door_visual],
             linkPositions=[(hx_l, hy_l, door_z - b.z)], linkOrientations=[_yaw_quat(door.closed_yaw - b.yaw)],
             linkInertialFramePositions=[(0.0, 0.0, 0.0)], linkInertialFrameOrientations=[_IDENTITY],
             linkParentIndices=[0], linkJointTypes=[p.JOINT_REVOLUTE], linkJointAxis=[(0.0, 0.0, 1.0)],
@@ -294,8 +391,12 @@ class World:
             half = (b.hx, b.hy, b.hz)
             volume = 8 * b.hx * b.hy * b.hz
         mass = min(max(volume * OBJECT_DENSITY, OBJECT_MASS_RANGE[0]), OBJECT_MASS_RANGE[1])
-        shape = self._hollow(b, cavity) if cavity is not None else self._shape(plan.shape, half)
-        return p.createMultiBody(mass, shape, -1, (b.x, b.y, b.z), _yaw_quat(b.yaw), physicsClientId=self.client)
+        rgba = object_rgba(plan.type)
+        if cavity is not None:
+            shape, visual = self._hollow(b, cavity), self._hollow_visual(b, cavity, rgba)
+        else:
+            shape, visual = self._shape(plan.shape, half), self._visual(plan.shape, half, rgba)
+        return p.createMultiBody(mass, shape, visual, (b.x, b.y, b.z), _yaw_quat(b.yaw), physicsClientId=self.client)
 
     # ------------------------------------------------------------------ settling and checks
     def object_support(self, name: str) -> int | None:
@@ -408,6 +509,18 @@ def build_world(graph: SceneGraph, layout: HouseLayout, *, client: int | None = 
     return world
 
 
+def _floor_visual(world: World) -> int:
+    """A thin grey slab under the whole house (top at z = 0) as the floor's visual; -1 without rooms."""
+    rooms = world.layout.rooms
+    if not rooms:
+        return -1
+    m = FLOOR_VISUAL_MARGIN
+    x0, x1 = min(r.x0 for r in rooms) - m, max(r.x1 for r in rooms) + m
+    y0, y1 = min(r.y0 for r in rooms) - m, max(r.y1 for r in rooms) + m
+    half = ((x1 - x0) / 2, (y1 - y0) / 2, FLOOR_VISUAL_T / 2)
+    return world._visual("box", half, FLOOR_RGBA, frame=((x0 + x1) / 2, (y0 + y1) / 2, -FLOOR_VISUAL_T / 2))
+
+
 def _populate(world: World) -> None:
     cid = world.client
     graph, layout = world.graph, world.layout
@@ -419,8 +532,8 @@ def _populate(world: World) -> None:
                                 deterministicOverlappingPairs=1, physicsClientId=cid)
     p.setRealTimeSimulation(0, physicsClientId=cid)
 
-    world.floor = p.createMultiBody(0.0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid), -1,
-                                    (0, 0, 0), _IDENTITY, physicsClientId=cid)
+    world.floor = p.createMultiBody(0.0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid),
+                                    _floor_visual(world), (0, 0, 0), _IDENTITY, physicsClientId=cid)
     p.changeDynamics(world.floor, -1, lateralFriction=FURNITURE_FRICTION, physicsClientId=cid)
     world.walls = [world._static_box(w) for w in layout.walls]
 
