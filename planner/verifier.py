@@ -245,6 +245,18 @@ class Verifier:
         with ThreadPoolExecutor(max_workers=parallel) as pool:
             return list(pool.map(lambda item: self.verify(*item), items))
 
+    def solve_subgoal(self, state: SymbolicState, goal: Sequence[Literal], related: Sequence[str] = (),
+                      *, index: int = 1, description: str = "") -> tuple[SubgoalResult, SymbolicState]:
+        """Solve one subgoal from `state` (what the episode runner does after each observation).
+
+        The same incremental solving as `verify` uses; returns the record (status, plan,
+        planner calls) and the symbolic state the plan leads to.
+        """
+        record = SubgoalResult(index=index, description=description, goal=[str(lit) for lit in goal],
+                               related=list(related), status="skipped")
+        after = self._solve_subgoal(state, goal, related, record)
+        return record, after
+
     # ------------------------------------------------------------------ internals
     def _solve_subgoal(self, state: SymbolicState, goal: Sequence[Literal], related: Sequence[str],
                        record: SubgoalResult) -> SymbolicState:

@@ -11,29 +11,15 @@ import json
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 from scenes.graph import SceneGraphError
+from tgpo_embodied.cli_base import EXIT_BAD_INPUT, EXIT_OK, UsageError, read_text
+from tgpo_embodied.cli_episode import add_episode_parser
 
 if TYPE_CHECKING:
     from planner.verifier import VerificationResult
 
-EXIT_OK = 0
-EXIT_BAD_INPUT = 2
-
-
-class UsageError(Exception):
-    """Unusable input: reported on stderr with exit code 2, never as a traceback."""
-
-
-def _read_text(path: str, what: str) -> str:
-    try:
-        return Path(path).read_text(encoding="utf-8")
-    except OSError as e:
-        raise UsageError(f"cannot read {what} {path}: {e.strerror or e}") from None
-    except UnicodeDecodeError:
-        raise UsageError(f"{what} {path} is not UTF-8 text") from None
 
 
 # ---------------------------------------------------------------------- tgpo verify
@@ -50,7 +36,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
         graph = read_scene(args.scene).graph
     except SceneGraphError as e:
         raise UsageError(f"scene {args.scene}: {e}") from None
-    output_text = _read_text(args.output, "policy output")
+    output_text = read_text(args.output, "policy output")
     goal = None
     if args.goal:
         try:
@@ -189,7 +175,7 @@ def read_plan(path: str) -> list:
     from planner.atoms import GroundAction
 
     actions = []
-    for number, line in enumerate(_read_text(path, "plan").splitlines(), 1):
+    for number, line in enumerate(read_text(path, "plan").splitlines(), 1):
         text = line.strip()
         if not text or text.startswith((";", "#")):
             continue
@@ -305,6 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--settle", type=float, default=1.0, metavar="S",
                    help="seconds of simulated time to settle the house first (default 1)")
     r.set_defaults(func=cmd_sim_run)
+    add_episode_parser(sub)
     return parser
 
 

@@ -1,0 +1,25 @@
+"""What every `tgpo` subcommand shares: exit codes and the usage error that becomes one line on stderr."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+
+
+class UsageError(Exception):
+    """Unusable input: reported on stderr with exit code 2, never as a traceback."""
+
+
+def read_text(path: str, what: str) -> str:
+    """A UTF-8 text file, or a UsageError that names the file and the problem."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except OSError as e:
+        raise UsageError(f"cannot read {what} {path}: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise UsageError(f"{what} {path} is not UTF-8 text") from None
+
+
+__all__ = ["EXIT_BAD_INPUT", "EXIT_OK", "UsageError", "read_text"]
