@@ -90,3 +90,60 @@ def test_an_infeasible_subgoal_stops_the_episode(verifier):
 def test_the_shipped_example_task_reads():
     (task,) = load_tasks(EXAMPLES / "coffee_task.json")
     assert task.id == "coffee_reading" and len(task.goal.conditions) == 7
+
+
+def _rerun_cli() -> str:
+    import shutil
+    import sys
+
+    found = shutil.which("rerun") or (str(Path(sys.executable).with_name("rerun"))
+                                      if Path(sys.executable).with_name("rerun").exists() else None)
+    if found is None:
+        pytest.skip("the rerun CLI (shipped with rerun-sdk) is not on PATH nor next to the interpreter")
+    return found
+
+
+def test_an_episode_recording_verifies_and_holds_the_episode(verifier, tmp_path):
+    import re
+    import subprocess
+
+    from viz.recording import EpisodeRecorder
+
+    rrd = tmp_path / "episode.rrd"
+    with EpisodeRecorder(rrd) as recorder:
+        report = run_episode(mug_task(), ReferencePolicy(verifier), verifier=verifier, recorder=recorder,
+                             settle_s=0.2)
+    assert report.sr == 1.0
+    cli = _rerun_cli()
+    verified = subprocess.run([cli, "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=60)
+    assert verified.returncode == 0, verified.stderr
+    printed = subprocess.run([cli, "rrd", "print", str(rrd)], capture_output=True, text=True, timeout=60)
+    paths = set(re.findall(r" - (/\S+) - data columns", printed.stdout))
+    for expected in ("/world/objects/mug_12", "/world/furniture/coffee_table_9", "/world/robot/base", "/world/path",
+                     "/camera/robot", "/camera/top_down", "/plan", "/log", "/scene_graph", "/metrics/completion"):
+        assert expected in paths, (expected, sorted(paths)[:20])
+
+
+def test_tgpo_episode_cli_writes_report_and_recording(tmp_path, monkeypatch):
+    from tgpo_embodied.cli import main
+
+    task = tmp_path / "task.json"
+    data = mug_task().to_dict()
+    task.write_text(json.dumps(data))
+    out = tmp_path / "run"
+    assert main(["episode", "--task", str(task), "--out", str(out)]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["sr"] == 1.0 and report["recording"] == str(out / "episode.rrd")
+    assert (out / "episode.rrd").stat().st_size > 0
+
+
+def test_tgpo_episode_cli_rejects_bad_input(tmp_path, capsys):
+    from tgpo_embodied.cli import main
+
+    assert main(["episode", "--task", str(tmp_path / "missing.json")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text('{"id": "x", "instruction": "hi", "scene": {}, "goal": ["(is_open nothing_1)"]}\n')
+    assert main(["episode", "--task", str(bad)]) == 2
+    assert "bad.jsonl:1" in capsys.readouterr().err
+    assert main(["episode", "--failure-prob", "1.5"]) == 2
