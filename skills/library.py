@@ -120,7 +120,10 @@ def navigate(ctx: ExecutionContext, agent: str, source: str, target: str) -> Ski
     """Drive to `target`; the agent's recorded location must be `source` (the domain's precondition).
 
     Objects and furniture are approached to ARM_STANDOFF when a path exists (so a pick can
-    reach), else to the 1.5 m of `navigation.navigate`; rooms are entered.
+    reach), else to the 1.5 m of `navigation.navigate`; rooms are entered. A door-less
+    target is first approached to CLOSE_STANDOFF facing one of its sides (the arm reaches
+    further into a top from a side than across a corner), then from anywhere. A piece with
+    a door gets a stop pose outside the door's swing.
     """
     if agent != ctx.agent_name:
         return SkillResult(False, f"this robot acts for {ctx.agent_name}, not {agent}")
@@ -130,8 +133,10 @@ def navigate(ctx: ExecutionContext, agent: str, source: str, target: str) -> Ski
     if target in ctx.world.bodies:
         world = ctx.world
         doorless = target not in world.doors and world.states.get(target, {}).get("can_be_opened") is not True
-        for stop in (CLOSE_STANDOFF, ARM_STANDOFF) if doorless else (ARM_STANDOFF,):
-            res = navigation.navigate(world, ctx.robot, target, stop_within=stop)
+        tries = ((CLOSE_STANDOFF, True), (CLOSE_STANDOFF, False), (ARM_STANDOFF, False)) if doorless else \
+            ((ARM_STANDOFF, False),)
+        for stop, beside in tries:
+            res = navigation.navigate(world, ctx.robot, target, stop_within=stop, beside=beside)
             if res.ok:
                 break
             if res.poses:   # it moved and then failed: report that, do not retry from elsewhere
@@ -735,6 +740,32 @@ def _drive_door(ctx: ExecutionContext, name: str, target: float) -> SkillResult:
     return SkillResult(True, "", steps * TIME_STEP, steps)
 
 
+def _clear_door_swing(ctx: ExecutionContext, name: str) -> SkillResult:
+    """Back the base out of the floor `name`'s door sweeps, if it stands there (a collision-checked drive).
+
+    A robot that stopped in front of an opening to reach in stands where the door swings
+    when it is closed (and any stop pose may lie there for an opening): the panel would
+    hit the base. It drives to a stop pose outside the swing, within reach of `name`
+    (`navigation.navigate` keeps a door's swing out of the goal cells); a failure says why.
+    """
+    world, robot = ctx.world, ctx.robot
+    door = world.doors[name].plan
+    x, y, _ = robot.pose()
+    keep = navigation.swing_keepout(door)
+    if float(navigation.door_swing_distance(door, x, y)) >= keep:
+        return SkillResult(True, "")
+    res = None
+    for stop in (ARM_STANDOFF, MANIP_RANGE):
+        res = navigation.navigate(world, robot, name, stop_within=stop)
+        if res.ok or res.poses:
+            break
+    assert res is not None
+    if not res.ok:
+        return SkillResult(False, f"base at ({x:.2f}, {y:.2f}) is in the swing of {name}'s door and cannot back out: "
+                                  f"{res.reason}", res.sim_time_s, res.steps)
+    return SkillResult(True, "", res.sim_time_s, res.steps)
+
+
 def _open_close(ctx: ExecutionContext, agent: str, name: str, opening: bool) -> SkillResult:
     if ctx.robot.held is not None:
         return SkillResult(False, f"hand is not empty: holding {ctx.robot.held}")
@@ -744,7 +775,11 @@ def _open_close(ctx: ExecutionContext, agent: str, name: str, opening: bool) -> 
     world = ctx.world
     if name in world.doors:
         plan = world.doors[name].plan
-        return _drive_door(ctx, name, plan.open_angle if opening else 0.0)
+        backed = _clear_door_swing(ctx, name)
+        if not backed.ok:
+            return backed
+        res = _drive_door(ctx, name, plan.open_angle if opening else 0.0)
+        return SkillResult(res.ok, res.reason, backed.sim_time_s + res.sim_time_s, backed.steps + res.steps)
     states = world.states.get(name, {})
     if states.get("can_be_opened") is True:
         states["is_open"] = opening

@@ -13,6 +13,13 @@ target's footprint, restricted to the target's room so the robot never "arrives"
 far side of a wall. The robot then moves cell by cell with a collision-checked
 `Robot.set_base` at every step; it never teleports to the goal, and a blocked step or a
 missing path is reported with a reason.
+
+Two things widen what the robot must keep clear of. A piece with a door is approached to
+a stop pose outside the door's swept floor (`door_swing_distance`), so that opening or
+closing it does not drive the panel into the base. A held object sticks out of the base's
+circle: the grid is then inflated by the radius that covers the base and the held object
+(after lifting it over the base, `Robot.carry`, which usually keeps it within the base's
+own radius).
 """
 
 from __future__ import annotations
@@ -26,7 +33,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from scenes.geometry import Box, RoomPlan
+from scenes.geometry import Box, DoorPlan, RoomPlan
 from skills.robot import BASE_HEIGHT, Robot, body_aabb, link_aabbs, static_bodies
 
 if TYPE_CHECKING:
@@ -41,6 +48,15 @@ BASE_SPEED = 0.5
 ROBOT_TOP = BASE_HEIGHT + 1.0
 #: How far from an occupied start cell the planner looks for a free cell to start from.
 START_SEARCH_M = 0.5
+#: The grid's default inflation: base radius 0.3 m plus slack for the stowed arm and cell discretisation.
+ROBOT_RADIUS = 0.35
+#: Slack added to a held object's footprint radius when it sets the grid's inflation.
+HELD_MARGIN = 0.05
+#: Clearance a stop pose keeps from a door's swept floor, on top of the grid's inflation and the panel's
+#: half thickness (the stowed arm's links stick out of the base's circle by a few centimetres).
+SWING_MARGIN = 0.05
+#: `navigate(..., beside=True)`: the stop cell's nearest footprint point keeps this far from a corner.
+SIDE_INSET = 0.25
 _SQRT2 = math.sqrt(2.0)
 _MOVES = ((1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0),
           (1, 1, _SQRT2), (1, -1, _SQRT2), (-1, 1, _SQRT2), (-1, -1, _SQRT2))
@@ -57,7 +73,7 @@ class OccupancyGrid:
     robot_radius: float = 0.35
 
     @classmethod
-    def from_world(cls, world: World, resolution: float = 0.1, robot_radius: float = 0.35) -> OccupancyGrid:
+    def from_world(cls, world: World, resolution: float = 0.1, robot_radius: float = ROBOT_RADIUS) -> OccupancyGrid:
         """Rasterise the static bodies (walls, furniture with doors at their angle) inflated by `robot_radius`."""
         rooms = world.layout.rooms
         pad = 0.5
@@ -153,16 +169,47 @@ def _free_start(grid: OccupancyGrid, x: float, y: float) -> tuple[int, int] | No
     return None if best is None else best[1]
 
 
+def door_swing_distance(door: DoorPlan, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
+    """Horizontal distance from points to the floor a door's panel sweeps from closed to open (0 inside).
+
+    The swept area is the sector of radius `door.width` around the hinge between the
+    closed yaw and the closed yaw plus the open angle (a quarter disc for 90 degrees).
+    """
+    dx, dy = np.asarray(x, dtype=float) - door.hinge_x, np.asarray(y, dtype=float) - door.hinge_y
+    span = abs(door.open_angle)
+    rel = np.arctan2(dy, dx) - door.closed_yaw
+    if door.open_angle < 0:
+        rel = -rel
+    rel = np.mod(rel, 2 * math.pi)
+    inside = rel <= span + 1e-12
+    d_in = np.maximum(np.hypot(dx, dy) - door.width, 0.0)
+    d_edge = np.full(np.shape(dx), np.inf)
+    for a in (door.closed_yaw, door.closed_yaw + door.open_angle):   # the closed and the open panel
+        ux, uy = math.cos(a), math.sin(a)
+        t = np.clip(dx * ux + dy * uy, 0.0, door.width)
+        d_edge = np.minimum(d_edge, np.hypot(dx - t * ux, dy - t * uy))
+    return np.where(inside, d_in, d_edge)
+
+
+def swing_keepout(door: DoorPlan, robot_radius: float = ROBOT_RADIUS) -> float:
+    """How far a base centre must stay from a door's swept floor for the panel to swing past the robot."""
+    return robot_radius + door.thickness / 2 + SWING_MARGIN
+
+
 def plan_path(grid: OccupancyGrid, start_xy: XY, target: Box | Sequence[XY], stop_within: float = STOP_WITHIN,
-              region: RoomPlan | None = None) -> list[XY] | None:
+              region: RoomPlan | None = None, avoid: np.ndarray | None = None) -> list[XY] | None:
     """A* from `start_xy` to any free cell within `stop_within` of `target`; cell centres, or None.
 
     `target` is a footprint `Box` or candidate goal points; `region` (a room) restricts
-    the goal cells to those whose centre lies in it. The path starts at the start cell
-    (the nearest free one if the start is in inflated space) and ends at a goal cell.
+    the goal cells to those whose centre lies in it, and `avoid` (a mask of the grid's
+    shape) takes cells out of the goal (they may still be driven through). The path
+    starts at the start cell (the nearest free one if the start is in inflated space) and
+    ends at a goal cell.
     """
     dist = _goal_field(grid, target)
     goal = (dist <= stop_within + 1e-9) & ~grid.occupied
+    if avoid is not None:
+        goal &= ~avoid
     if region is not None:
         gx, gy = grid.centres()
         goal &= (gx >= region.x0) & (gx <= region.x1) & (gy >= region.y0) & (gy <= region.y1)
@@ -302,13 +349,54 @@ def front_region(world: World, name: str, far: float = FRONT_FAR[-1]) -> tuple[B
     return Box((xa + xb) / 2, (ya + yb) / 2, 0.0, (xb - xa) / 2, (yb - ya) / 2, 0.0), (ox, oy)
 
 
+def _carrying_radius(robot: Robot, base_radius: float) -> float | None:
+    """Put the arm in its driving pose and return the radius the grid must be inflated by; None if it cannot.
+
+    Empty hand: the stowed arm, `base_radius`. Holding an object: stowed if the object
+    then stays within `base_radius`; else lifted over the base (`Robot.carry`) when that
+    footprint is smaller; else stowed with the grid inflated to cover the object. On
+    None, `robot.last_reason` says why.
+    """
+    stowed = robot.stow()
+    if robot.held is None:
+        return base_radius if stowed else None
+    reach = robot.held_footprint_radius() if stowed else math.inf
+    if reach + HELD_MARGIN <= base_radius:
+        return base_radius
+    reason = robot.last_reason
+    if robot.carry() and robot.held_footprint_radius() < reach:
+        return max(base_radius, robot.held_footprint_radius() + HELD_MARGIN)
+    if not stowed:
+        robot.last_reason = f"{reason}; cannot lift {robot.held} over the base either: {robot.last_reason}"
+        return None
+    if not robot.stow():      # carry() tried and gave nothing better: back to the stowed pose
+        return None
+    return max(base_radius, reach + HELD_MARGIN)
+
+
+def corner_zone(box: Box, x: np.ndarray | float, y: np.ndarray | float, inset: float = SIDE_INSET) -> np.ndarray:
+    """Points off a footprint's corners: their nearest footprint point lies within `inset` of a corner.
+
+    The complement (outside the footprint) faces a side straight on, where an arm reaches
+    along the side's normal into the top instead of across a corner.
+    """
+    dx, dy = np.asarray(x, dtype=float) - box.x, np.asarray(y, dtype=float) - box.y
+    c, s = math.cos(-box.yaw), math.sin(-box.yaw)
+    lx, ly = np.abs(c * dx - s * dy), np.abs(s * dx + c * dy)
+    return (lx > box.hx - min(inset, box.hx)) & (ly > box.hy - min(inset, box.hy))
+
+
 def navigate(world: World, robot: Robot, target_name: str, *, stop_within: float = STOP_WITHIN,
-             grid: OccupancyGrid | None = None) -> NavResult:
+             grid: OccupancyGrid | None = None, beside: bool = False) -> NavResult:
     """Drive the robot to within `stop_within` of `target_name` (a room, furniture, object or person).
 
     The arm is stowed first (a stretched arm would sweep outside the planned clearance);
-    a held object comes along. The result is honest: on any failure the robot stays
-    where it got to (the start, when there is no path) and `reason` says why.
+    a held object comes along, lifted over the base when it would stick out, and the grid
+    is inflated to cover it. A piece with a door is approached to a stop pose outside the
+    door's swept floor. With `beside`, a furniture or object target is approached straight
+    on to one of its sides, not diagonally off a corner (`corner_zone`). The result is
+    honest: on any failure the robot stays where it got to (the start, when there is no
+    path) and `reason` says why.
     """
     x, y, yaw = robot.pose()
     try:
@@ -316,8 +404,25 @@ def navigate(world: World, robot: Robot, target_name: str, *, stop_within: float
     except KeyError as err:
         return NavResult(False, f"unknown target {target_name}: {err}")
     stop = stop_within if stop_override is None else stop_override
+    radius = grid.robot_radius if grid is not None else ROBOT_RADIUS
+    if robot.held is not None:      # the driving pose decides the footprint, so it comes before planning
+        need = _carrying_radius(robot, radius)
+        if need is None:
+            return NavResult(False, robot.last_reason)
+        if need > radius + 1e-9:
+            grid = None
+            radius = need
     if grid is None:
-        grid = OccupancyGrid.from_world(world)
+        grid = OccupancyGrid.from_world(world, robot_radius=radius)
+    avoid = None
+    if target_name in world.doors:
+        door = world.doors[target_name].plan
+        gx, gy = grid.centres()
+        avoid = door_swing_distance(door, gx, gy) < swing_keepout(door, grid.robot_radius)
+    if beside and stop_override is None:
+        gx, gy = grid.centres()
+        corners = corner_zone(box, gx, gy)
+        avoid = corners if avoid is None else avoid | corners
     face_xy = (box.x, box.y)
     path = None
     for far in FRONT_FAR:    # an object in a cavity: in front of the opening if that is reachable
@@ -329,12 +434,15 @@ def navigate(world: World, robot: Robot, target_name: str, *, stop_within: float
             box, stop, face_xy = front[0], 0.0, front[1]
             break
     if path is None:
-        path = plan_path(grid, (x, y), box, stop, region)
+        path = plan_path(grid, (x, y), box, stop, region, avoid)
     if path is None:
         where = f"in {region.name}" if region is not None else "anywhere"
+        swing = " outside its door's swing" if target_name in world.doors else ""
+        swing += " facing a side" if beside and stop_override is None else ""
+        held = f" (inflated {grid.robot_radius:.2f} m for the held {robot.held})" if robot.held is not None else ""
         return NavResult(False, f"no path from ({x:.2f}, {y:.2f}) to {target_name}: no free cell {where} within "
-                                f"{stop:.1f} m of it is reachable")
-    if not robot.stow():
+                                f"{stop:.1f} m of it{swing} is reachable{held}")
+    if robot.held is None and not robot.stow():
         return NavResult(False, robot.last_reason, path)
     poses: list[tuple[float, float, float]] = []
     moved = 0.0
@@ -360,5 +468,6 @@ def navigate(world: World, robot: Robot, target_name: str, *, stop_within: float
     return NavResult(True, "", path, moved, len(poses), moved / BASE_SPEED, poses)
 
 
-__all__ = ["BASE_SPEED", "STOP_WITHIN", "NavResult", "OccupancyGrid", "footprint_distance", "front_region", "navigate",
-           "path_length", "plan_path", "resolve_target"]
+__all__ = ["BASE_SPEED", "ROBOT_RADIUS", "STOP_WITHIN", "NavResult", "OccupancyGrid", "corner_zone",
+           "door_swing_distance", "footprint_distance", "front_region", "navigate", "path_length", "plan_path",
+           "resolve_target", "swing_keepout"]

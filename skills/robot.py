@@ -47,6 +47,9 @@ HAND_LINK = 8
 EE_LINK = 11
 #: A compact pose (hand over the base) used while driving; everything stays within ~0.33 m of the centre.
 STOW_POSE = (0.0, -1.5, 0.0, -2.9, 0.0, 1.6, 0.785)
+#: Height of the hand in the carrying pose (`Robot.carry`): over the base centre, pointing down, the
+#: arm folded upright (its links within ~0.38 m of the centre, like the stowed pose's).
+CARRY_Z = 1.1
 #: Clearance the base keeps from static bodies (the planner inflates by 0.35 m, base radius 0.3 m).
 BASE_MARGIN = 0.02
 #: Arm links and a held object may touch static bodies (a hand on a table top) but not sink into them.
@@ -370,6 +373,60 @@ class Robot:
             return False
         return True
 
+    def held_footprint_radius(self) -> float:
+        """The horizontal distance from the base centre to the farthest corner of the held object's box (0 if none).
+
+        Taken from the object's outer box in its own frame (a cylinder's bounding box) at its
+        current pose, so it does not depend on the base's yaw: the circle of this radius covers the
+        object however the base turns.
+        """
+        if self.held is None:
+            return 0.0
+        cid = self.client
+        body = self.world.bodies[self.held]
+        pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+        half = _half_extents(self.world, self.held)
+        m = p.getMatrixFromQuaternion(orn)
+        x, y, _ = self._pose
+        best = 0.0
+        for sx in (-1.0, 1.0):
+            for sy in (-1.0, 1.0):
+                for sz in (-1.0, 1.0):
+                    v = (sx * half[0], sy * half[1], sz * half[2])
+                    cx = pos[0] + m[0] * v[0] + m[1] * v[1] + m[2] * v[2]
+                    cy = pos[1] + m[3] * v[0] + m[4] * v[1] + m[5] * v[2]
+                    best = max(best, math.hypot(cx - x, cy - y))
+        return best
+
+    def carry(self) -> bool:
+        """Hold the object over the base centre (hand down at CARRY_Z, the object centred on the base's axis).
+
+        The driving pose for an object that would stick out of the base's circle at the
+        stowed pose: from there it turns with the base within the smallest circle it can.
+        The arm is stowed first when it can be (a clean start for IK). False, with the arm
+        back where it was, when the pose is out of reach or collides (`last_reason`).
+        """
+        if self.held is None:
+            return self.stow()
+        start = self.joints()
+        self.stow()
+        x, y, _ = self._pose
+        body = self.world.bodies[self.held]
+        target = [x, y, CARRY_Z]
+        for _ in range(3):
+            if not self.reach(target):
+                reason = self.last_reason
+                self._set_joints(start)
+                self._hold_joints()
+                self.last_reason = f"cannot lift {self.held} over the base: {reason}"
+                return False
+            (ox, oy, _), _ = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+            if math.hypot(ox - x, oy - y) < 0.01:
+                break
+            target = [target[0] - (ox - x), target[1] - (oy - y), CARRY_Z]
+        self.last_reason = ""
+        return True
+
     # ------------------------------------------------------------------ grasping
     def grasp(self, object_name: str) -> str | None:
         """Attach `object_name` to the hand; None on success, else why not.
@@ -440,6 +497,15 @@ class Robot:
         body = self.world.bodies[self.held]
         p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.client)
         p.resetBaseVelocity(body, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), physicsClientId=self.client)
+
+
+def _half_extents(world: World, name: str) -> Vec3:
+    """Half extents of object `name`'s outer box in its own frame (from the layout; else half its AABB)."""
+    plan = world.layout.objects.get(name)
+    if plan is not None:
+        return plan.body.hx, plan.body.hy, plan.body.hz
+    lo, hi = p.getAABB(world.bodies[name], -1, physicsClientId=world.client)
+    return (hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2, (hi[2] - lo[2]) / 2
 
 
 def _angle(q0: Sequence[float], q1: Sequence[float]) -> float:

@@ -20,8 +20,10 @@ from skills.house import open_house
 PROGRESS: dict[int, tuple[int, str | None]] = {
     0: (12, None),
     1: (18, None),
-    2: (7, "kitchen_island_28's door swings into the robot's base, parked beside the hinge"),
-    3: (2, "the held throw_blanket_12 hits a wall on the way to sofa_20 (navigation ignores held objects)"),
+    2: (11, "place_next_to_surface bread_26 next to eggs_25: the robot stopped at dining_table_24 on a side "
+            "from where no free spot next to eggs_25 is within the arm's reach"),
+    3: (7, "place_next_to_surface pillow_13 next to throw_blanket_12 on sofa_20: free_spots finds no spot "
+           "for the pillow within NEXT_TO_M of the blanket"),
     4: (18, None),
 }
 

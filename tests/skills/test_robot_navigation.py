@@ -7,6 +7,7 @@ object went, what the base touches), not the skills' own bookkeeping.
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import random
 import time
@@ -259,3 +260,84 @@ def test_navigate_to_object_in_fridge_stops_in_front_of_opening(tgpo_demo_dir: P
         pos, _ = p.getBasePositionAndOrientation(world.bodies["tomatoes_22"], physicsClientId=world.client)
         shoulder = (x + ARM_MOUNT_X * math.cos(yaw), y + ARM_MOUNT_X * math.sin(yaw), BASE_HEIGHT + SHOULDER_Z)
         assert math.dist(shoulder, pos) <= MAX_REACH
+
+
+def test_door_swing_distance_quarter_disc() -> None:
+    from scenes.geometry import DoorPlan
+    from skills.navigation import door_swing_distance
+
+    door = DoorPlan(0.0, 0.0, 1.0, 1.0, 0.02, 0.0, math.pi / 2)     # closed along +x, opens towards +y
+    assert float(door_swing_distance(door, 0.5, 0.5)) == 0.0        # inside the quarter disc
+    assert float(door_swing_distance(door, 1.0, 1.0)) == pytest.approx(math.sqrt(2) - 1)
+    assert float(door_swing_distance(door, 0.5, -0.3)) == pytest.approx(0.3)   # behind the closed panel
+    assert float(door_swing_distance(door, -0.4, 0.5)) == pytest.approx(0.4)   # beside the open panel
+    flipped = DoorPlan(0.0, 0.0, 1.0, 1.0, 0.02, math.pi, math.pi / 2)        # closed along -x, opens towards -y
+    assert float(door_swing_distance(flipped, -0.5, -0.5)) == 0.0
+    assert float(door_swing_distance(flipped, -0.5, 0.5)) == pytest.approx(0.5)
+
+
+def test_open_door_backs_the_base_out_of_the_swing(tgpo_demo_dir: Path) -> None:
+    """Regression (fixture plan 2): the robot parked beside kitchen_island_28's hinge, inside the door's swing,
+    and the opening door stopped at 78 deg against the base. Navigating there keeps the swing out of the stop
+    cells, and open_ first backs a base that stands in the swing out of it; the joint then reaches its target."""
+    from skills.base import ExecutionContext
+    from skills.library import DOOR_TOL_RAD, MANIP_RANGE, distance_to, open_
+    from skills.navigation import door_swing_distance, swing_keepout
+
+    name = "kitchen_island_28"
+    with _world(tgpo_demo_dir / "scenes" / "scene_graph_3.json") as world:
+        robot = _spawn(world)
+        door = world.doors[name].plan
+        result = navigate(world, robot, name, stop_within=0.8)
+        assert result.ok, result.reason
+        assert float(door_swing_distance(door, *robot.pose()[:2])) >= swing_keepout(door)
+        # Put the base inside the swing (a free pose next to the closed panel), as plan 2 had it.
+        grid = OccupancyGrid.from_world(world)
+        gx, gy = grid.centres()
+        inside = (door_swing_distance(door, gx, gy) == 0.0) & ~grid.occupied
+        cells = sorted(zip(*inside.nonzero(), strict=True), key=lambda c: math.dist(grid.centre(*c),
+                                                                                 (door.hinge_x, door.hinge_y)))
+        assert any(robot.set_base(*grid.centre(i, j), 0.0) for i, j in cells)
+        x, y, _ = robot.pose()
+        assert float(door_swing_distance(door, x, y)) < swing_keepout(door)
+        ctx = ExecutionContext(world, robot)
+        res = open_(ctx, "agent_0", name)
+        assert res.ok, res.reason
+        assert abs(world.door_angle(name) - door.open_angle) < DOOR_TOL_RAD        # the joint really turned
+        assert world.is_open(name)
+        x, y, _ = robot.pose()
+        assert float(door_swing_distance(door, x, y)) >= swing_keepout(door)      # it backed out
+        assert robot.collision() is None
+        assert distance_to(ctx, name) <= MANIP_RANGE
+
+
+def test_navigate_holding_a_large_object_keeps_it_off_walls(tgpo_demo_dir: Path) -> None:
+    """Regression (fixture plan 3): carried at the stowed pose, throw_blanket_12 stuck out of the base's circle
+    and hit a wall on the way to sofa_20, planned for the base alone. It is lifted over the base (or the grid
+    inflated to cover it), and the held object is clear of every static body at every pose of the path."""
+    from planner.atoms import GroundAction
+    from skills.executor import execute_plan
+    from skills.house import open_house
+
+    item = next(it for it in json.loads((tgpo_demo_dir / "items.json").read_text())
+                if it["scene"] == "scene_graph_4")
+    graph = load_scene(tgpo_demo_dir / "scenes" / "scene_graph_4.json")
+    with open_house(graph) as ctx:
+        report = execute_plan(ctx, [GroundAction.parse(a) for a in item["plan"][:2]])   # navigate, pick
+        assert report.completed
+        robot, world = ctx.robot, ctx.world
+        assert robot.held == "throw_blanket_12"
+        result = navigate(world, robot, "sofa_20", stop_within=1.5)
+        assert result.ok, result.reason
+        assert robot.collision() is None
+        assert robot.held == "throw_blanket_12"
+        body = world.bodies["throw_blanket_12"]
+        for px, py, pyaw in result.poses[::5] + result.poses[-1:]:   # replay the path: held object included
+            assert robot.set_base(px, py, pyaw), robot.last_reason
+            assert robot.collision() is None
+            for wall in world.walls:
+                assert min((pt[8] for pt in p.getClosestPoints(body, wall, 0.0, physicsClientId=world.client)),
+                           default=1.0) >= -0.01
+            (ox, oy, _), _ = p.getBasePositionAndOrientation(body, physicsClientId=world.client)
+            assert math.hypot(ox - px, oy - py) <= 0.05          # carried over the base, not beside it
+        assert len(result.poses) > 50
