@@ -116,35 +116,35 @@ def _json(text: str, where: str) -> Any:
         raise TaskError(f"{where}: not valid JSON: {err.msg} (line {err.lineno}, column {err.colno})") from None
 
 
-def write_json_atomic(path: str | Path, data: Any) -> None:
-    """Write JSON so that a reader never sees half a file: a temporary file in the same folder, then rename."""
+def write_text_atomic(path: str | Path, lines: Iterable[str]) -> None:
+    """Write a text file so that a reader never sees half of it: a temporary file in the same folder, then rename.
+
+    The file gets the permissions a plain `open(path, "w")` would give (mkstemp's are 0600).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)
         with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(data, f, indent=2)
-            f.write("\n")
+            f.writelines(lines)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def write_json_atomic(path: str | Path, data: Any) -> None:
+    """Pretty JSON, written atomically."""
+    write_text_atomic(path, [json.dumps(data, indent=2), "\n"])
 
 
 def write_tasks(path: str | Path, tasks: Iterable[Task], *, inline_scene: bool = True) -> None:
-    """A JSONL file of tasks, written atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            for task in tasks:
-                f.write(json.dumps(task.to_dict(inline_scene=inline_scene)) + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """A JSONL file of tasks (one per line), written atomically."""
+    write_text_atomic(path, (json.dumps(task.to_dict(inline_scene=inline_scene)) + "\n" for task in tasks))
 
 
 __all__ = ["CATEGORIES", "Task", "TaskError", "iter_tasks", "load_tasks", "task_from_dict", "write_json_atomic",
-           "write_tasks"]
+           "write_tasks", "write_text_atomic"]
