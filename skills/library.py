@@ -18,6 +18,10 @@ Every place heats what it puts on or in a powered-on heating device (the domain'
 conditional effect). place_next_to_surface places like
 place_on_surface, on a free spot within NEXT_TO_M of the reference, and records the
 relation in `World.next_to` (the extractor keeps it while it is physically true).
+A place whose free spots all lie beyond the arm's reach from where the base stopped (the
+far side of a large table, the wrong end of a sofa) drives the base, collision-checked
+on the occupancy grid, to within reach of one and tries again; an object skewed in the
+hand may be turned to stand squared to the surface's edges, which can free a spot.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ from scenes.geometry import Box
 from scenes.world import DOOR_HOLD_TORQUE, TIME_STEP, box_contains
 from skills import navigation
 from skills.base import ExecutionContext, SkillResult
-from skills.robot import ARM_MOUNT_X, BASE_HEIGHT, SHOULDER_Z, body_aabb
+from skills.robot import ARM_MOUNT_X, BASE_HEIGHT, MAX_REACH, SHOULDER_Z, body_aabb
 
 if TYPE_CHECKING:
     pass
@@ -65,6 +69,11 @@ DOOR_FORCE = 100.0
 CONTACT_M = 0.005
 #: A spot on a cavity floor keeps this far from the cavity's side walls (the fingers need room).
 CAVITY_SIDE_M = 0.03
+#: A place with no free spot in the arm's reach moves the base to within these distances of a
+#: free spot (tried in turn), so the spot lies about 0.6-0.8 m from the shoulder.
+APPROACH_STOPS = (0.6, 0.75)
+#: How many free spots (nearest the robot first) are goals of that move.
+ARM_SPOTS_GOAL = 40
 
 Skill = Callable[..., SkillResult]
 
@@ -353,29 +362,124 @@ def place_next_to_surface(ctx: ExecutionContext, agent: str, obj: str, ref: str,
 
 
 def _place(ctx: ExecutionContext, obj: str, surface: str, near: str | None = None) -> SkillResult:
-    """The placing shared by place_on_surface and place_next_to_surface (spots next to `near` when given)."""
-    robot = ctx.robot
+    """The placing shared by place_on_surface and place_next_to_surface (spots next to `near` when given).
+
+    First from where the base stands (`_place_from_here`). When free spots exist but none
+    is within the arm's reach from there (the robot stopped at the far side of a large
+    table, or beside the wrong end of a sofa), the base drives, collision-checked, to a
+    pose from which free spots lie within the arm's reach (`_approach_spots`) and tries
+    again; the agent stays at `surface` symbolically (it is still beside it).
+    """
     where = f"next to {near} on {surface}" if near is not None else f"on {surface}"
-    top = surface_top(ctx, surface)
-    if _tilt_deg(ctx, obj) > UPRIGHT_TOL_DEG and _place_upright(
-            ctx, obj, top, lambda half: free_spots(ctx, obj, surface, half, near),
-            lambda pos, orn: _reach_from_base(ctx, pos, orn)):
-        return _release_and_settle(ctx, obj, surface)
-    spots = free_spots(ctx, obj, surface, near=near)
+    res = _place_from_here(ctx, obj, surface, near)
+    if res is not None:
+        return res
+    spots = _all_yaw_spots(ctx, obj, surface, near)
     if not spots:
         return SkillResult(False, f"no free spot {where}")
+    last = ctx.robot.last_reason
+    for stop in APPROACH_STOPS:
+        if not _approach_spots(ctx, surface, spots, stop):
+            last = ctx.robot.last_reason or last
+            continue
+        res = _place_from_here(ctx, obj, surface, near)
+        if res is not None:
+            return res
+        last = ctx.robot.last_reason
+        spots = _all_yaw_spots(ctx, obj, surface, near)     # nearest the new base pose first
+    return SkillResult(False, f"no free spot {where} within reach of the arm ({len(spots)} free): {last}")
+
+
+def _all_yaw_spots(ctx: ExecutionContext, obj: str, surface: str, near: str | None) -> list[tuple[float, float]]:
+    """Free spots for `obj` as it hangs or squared to `surface` at any quarter turn, nearest the robot first."""
+    halves = [None, *(_upright_half(ctx, obj, _surface_yaw(ctx, surface) + k * math.pi / 2) for k in (0, 1))]
+    out: dict[tuple[float, float], None] = {}
+    for half in halves:
+        out.update(dict.fromkeys(free_spots(ctx, obj, surface, half, near)))
+    rx, ry, _ = ctx.robot.pose()
+    return sorted(out, key=lambda s: math.hypot(s[0] - rx, s[1] - ry))
+
+
+def _surface_yaw(ctx: ExecutionContext, surface: str) -> float:
+    """Heading of `surface`'s local x axis (its edges), 0 for a surface without a plan."""
+    plan = ctx.world.layout.furniture.get(surface) or ctx.world.layout.objects.get(surface)
+    return plan.body.yaw if plan is not None else 0.0
+
+
+def _place_from_here(ctx: ExecutionContext, obj: str, surface: str, near: str | None) -> SkillResult | None:
+    """Place `obj` on a free spot of `surface` the arm reaches from the base's pose; None when it reaches none.
+
+    A tilted object is brought upright first. Else it is lowered as it hangs; when no
+    spot fits it as it hangs (or none of those is reached), the hand turns it to stand
+    squared to the surface's edges at a quarter turn (an object skewed in the hand needs
+    a larger axis-aligned footprint than it covers). A result is returned once the object
+    is released (success or not).
+    """
+    robot = ctx.robot
+    top = surface_top(ctx, surface)
+
+    def upright(axis_yaw: float | None) -> bool | None:
+        return _place_upright(ctx, obj, top, lambda half: free_spots(ctx, obj, surface, half, near),
+                              lambda pos, orn: _reach_from_base(ctx, pos, orn), axis_yaw)
+
+    if _tilt_deg(ctx, obj) > UPRIGHT_TOL_DEG and upright(None):
+        return _release_and_settle(ctx, obj, surface)
+    spots = free_spots(ctx, obj, surface, near=near)
     lo, hi = _aabb(ctx, obj)
     ee = robot.ee_position()
     off_x, off_y = ee[0] - (lo[0] + hi[0]) / 2, ee[1] - (lo[1] + hi[1]) / 2
     drop = ee[2] - lo[2]
+    x, y, yaw = robot.pose()
+    shoulder = (x + ARM_MOUNT_X * math.cos(yaw), y + ARM_MOUNT_X * math.sin(yaw), BASE_HEIGHT + SHOULDER_Z)
     last = ""
-    for x, y in spots:
-        if robot.reach((x + off_x, y + off_y, top + drop + PLACE_DROP_M)):
-            break
+    for sx, sy in spots:
+        target = (sx + off_x, sy + off_y, top + drop + PLACE_DROP_M)
+        if math.dist(shoulder, target) > MAX_REACH:
+            continue
+        if robot.reach(target):
+            return _release_and_settle(ctx, obj, surface)
         last = robot.last_reason
-    else:
-        return SkillResult(False, f"no free spot {where} within reach of the arm ({len(spots)} free): {last}")
-    return _release_and_settle(ctx, obj, surface)
+    if upright(_surface_yaw(ctx, surface)):
+        return _release_and_settle(ctx, obj, surface)
+    robot.last_reason = last or robot.last_reason
+    return None
+
+
+def _approach_spots(ctx: ExecutionContext, surface: str, spots: list[tuple[float, float]], stop: float) -> bool:
+    """Drive the base (collision-checked, A* on the occupancy grid) to within `stop` of one of `spots`, facing it.
+
+    The arm takes its driving pose first (a held object lifted over the base when it would
+    stick out, the grid inflated to cover it, as `navigation.navigate` does). The goal cells
+    are in `surface`'s room and within MANIP_RANGE of it. False, with the reason in
+    `robot.last_reason`, when no such pose is reachable or a step is blocked (the base then
+    stays where it got to, every pose it took collision-free).
+    """
+    robot, world = ctx.robot, ctx.world
+    radius = navigation._carrying_radius(robot, navigation.ROBOT_RADIUS)
+    if radius is None:
+        return False
+    grid = navigation.OccupancyGrid.from_world(world, robot_radius=radius)
+    plan = world.layout.furniture.get(surface)
+    region = navigation._room(world, plan.room) if plan is not None else None
+    box = navigation._aabb_box(*_aabb(ctx, surface))
+    gx, gy = grid.centres()
+    avoid = navigation.footprint_distance(box, gx, gy) > MANIP_RANGE
+    x0, y0, _ = robot.pose()
+    path = navigation.plan_path(grid, (x0, y0), spots[:ARM_SPOTS_GOAL], stop, region, avoid)
+    if path is None:
+        robot.last_reason = f"no base pose within {stop:.2f} m of a free spot on {surface} is reachable"
+        return False
+    cx, cy = x0, y0
+    for wx, wy in path:
+        if math.hypot(wx - cx, wy - cy) < 1e-9:
+            continue
+        if not robot.set_base(wx, wy, math.atan2(wy - cy, wx - cx)):
+            return False
+        cx, cy = wx, wy
+    fx, fy = min(spots[:ARM_SPOTS_GOAL], key=lambda s: math.hypot(s[0] - cx, s[1] - cy))
+    robot.set_base(cx, cy, math.atan2(fy - cy, fx - cx))     # turning in place; keep the heading if blocked
+    robot.last_reason = ""
+    return True
 
 
 def _release_and_settle(ctx: ExecutionContext, obj: str, surface: str) -> SkillResult:

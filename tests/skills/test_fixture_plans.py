@@ -20,10 +20,9 @@ from skills.house import open_house
 PROGRESS: dict[int, tuple[int, str | None]] = {
     0: (12, None),
     1: (18, None),
-    2: (11, "place_next_to_surface bread_26 next to eggs_25: the robot stopped at dining_table_24 on a side "
-            "from where no free spot next to eggs_25 is within the arm's reach"),
-    3: (7, "place_next_to_surface pillow_13 next to throw_blanket_12 on sofa_20: free_spots finds no spot "
-           "for the pillow within NEXT_TO_M of the blanket"),
+    2: (12, None),
+    3: (21, "pick_from_surface conditioner_bottle_72 shower_3: the bottle stands on the shower's top at 2.0 m "
+            "(the layout models the shower as a 2 m box), 1.73 m from the shoulder, beyond the arm's 1.0 m reach"),
     4: (18, None),
 }
 

@@ -19,7 +19,8 @@ from skills.base import ExecutionContext, SkillResult
 from skills.check import check_transition, observe
 from skills.dispatch import run_action
 from skills.executor import execute_plan
-from skills.library import ARM_STANDOFF, distance_to, in_contact, inside_cavity
+from skills.library import ARM_STANDOFF, MANIP_RANGE, distance_to, free_spots, in_contact, inside_cavity
+from skills.robot import ARM_MOUNT_X, BASE_HEIGHT, MAX_REACH, SHOULDER_Z
 
 
 def act(ctx: ExecutionContext, text: str) -> SkillResult:
@@ -216,6 +217,55 @@ def test_place_next_to_a_ref_not_on_that_surface_fails(ctx: ExecutionContext) ->
     assert ctx.robot.held == "mug_12" and constraints(world) == n
     assert world.pose("mug_12")[0] == pytest.approx(held_at, abs=1e-6)
     assert world.next_to == set()
+
+
+def shoulder_distances(ctx: ExecutionContext, spots, z: float) -> list[float]:
+    x, y, yaw = ctx.robot.pose()
+    shoulder = (x + ARM_MOUNT_X * math.cos(yaw), y + ARM_MOUNT_X * math.sin(yaw), BASE_HEIGHT + SHOULDER_Z)
+    return [math.dist(shoulder, (sx, sy, z)) for sx, sy in spots]
+
+
+def test_place_next_to_moves_the_base_when_no_free_spot_is_in_the_arms_reach(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    go(ctx, "mug_12")
+    checked(ctx, "(pick_from_surface agent_0 mug_12 kitchen_counter_4)")
+    go(ctx, "kitchen_counter_4")
+    # stand off the counter's west end: within MANIP_RANGE of it, but every free spot next to the
+    # coffee maker lies beyond the arm's reach from there
+    assert ctx.robot.set_base(0.85, 4.5, 0.0), ctx.robot.last_reason
+    start = ctx.robot.pose()
+    top = world.layout.furniture["kitchen_counter_4"].support_z
+    spots = free_spots(ctx, "mug_12", "kitchen_counter_4", near="coffee_maker_13")
+    assert spots and min(shoulder_distances(ctx, spots, top)) > MAX_REACH
+    checked(ctx, "(place_next_to_surface agent_0 mug_12 coffee_maker_13 kitchen_counter_4)")
+    assert math.dist(ctx.robot.pose()[:2], start[:2]) > 0.3        # the base moved to place
+    assert ctx.robot.collision() is None
+    assert ctx.agent.location == "kitchen_counter_4"
+    assert distance_to(ctx, "kitchen_counter_4") <= MANIP_RANGE
+    assert ctx.robot.held is None
+    assert in_contact(ctx, "mug_12", "kitchen_counter_4")
+    assert footprint_gap(world_aabb(world, "mug_12"), world_aabb(world, "coffee_maker_13")) <= NEXT_TO_M
+    assert ("next_to", "mug_12", "coffee_maker_13", "kitchen_counter_4") in observe(ctx).atoms
+
+
+
+def test_place_on_surface_from_afar_moves_the_base_within_the_arms_reach(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    go(ctx, "mug_12")
+    checked(ctx, "(pick_from_surface agent_0 mug_12 kitchen_counter_4)")
+    go(ctx, "kitchen_counter_4")
+    # within MANIP_RANGE of the counter (navigation's 1.5 m fallback), but out of the arm's reach
+    assert ctx.robot.set_base(2.3, 6.1, -math.pi / 2), ctx.robot.last_reason
+    assert distance_to(ctx, "kitchen_counter_4") <= MANIP_RANGE
+    start = ctx.robot.pose()
+    top = world.layout.furniture["kitchen_counter_4"].support_z
+    assert min(shoulder_distances(ctx, free_spots(ctx, "mug_12", "kitchen_counter_4"), top)) > MAX_REACH
+    checked(ctx, "(place_on_surface agent_0 mug_12 kitchen_counter_4)")
+    assert math.dist(ctx.robot.pose()[:2], start[:2]) > 0.3
+    assert ctx.robot.collision() is None and ctx.robot.held is None
+    assert ctx.agent.location == "kitchen_counter_4"
+    assert in_contact(ctx, "mug_12", "kitchen_counter_4")
+    assert world_aabb(world, "mug_12")[0][2] == pytest.approx(top, abs=0.02)
 
 
 # ---------------------------------------------------------------------- power
