@@ -111,7 +111,8 @@ FURNITURE: dict[str, TypeSpec] = {
     # kitchen and bathroom fixtures
     "stove": _wall(0.6, 0.6, 0.9), "stove_oven": _wall(0.6, 0.6, 0.9, door=True), "sink": _wall(0.6, 0.5, 0.9),
     "kitchen_sink": _wall(0.8, 0.6, 0.9), "toilet": _wall(0.4, 0.7, 0.45), "bathtub": _wall(1.7, 0.75, 0.55),
-    "shower": _wall(0.9, 0.9, 2.0), "grill": _free(0.9, 0.6, 0.9), "fireplace": _wall(1.2, 0.4, 1.0),
+    # a shower is modelled by its shelf (what the graphs put "on" it: bottles, sponges), not its stall walls
+    "shower": _wall(0.9, 0.9, 1.0), "grill": _free(0.9, 0.6, 0.9), "fireplace": _wall(1.2, 0.4, 1.0),
     "towel_rack": _wall(0.6, 0.2, 1.0), "mirror": _wall(0.6, 0.1, 1.6), "coat_rack": _free(0.5, 0.5, 1.7),
     "hanging_rod": _wall(1.2, 0.4, 1.7), "treadmill": _free(0.8, 1.8, 1.3),
     # lamps and electronics

@@ -168,7 +168,11 @@ def _ready_to_pick(ctx: ExecutionContext, obj: str, support: str) -> SkillResult
 
 
 def pick_from_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str) -> SkillResult:
-    """Reach the top of `obj`, grasp it and lift it clear of `surface`."""
+    """Reach the top of `obj`, grasp it and lift it clear of `surface`.
+
+    When the arm cannot reach it from where the base stopped, the base moves closer
+    (collision-checked, as for placing) and tries again; the agent stays "at" `obj`.
+    """
     robot = ctx.robot
     fail = _ready_to_pick(ctx, obj, surface)
     if fail is not None:
@@ -176,12 +180,20 @@ def pick_from_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str)
     lo, hi = _aabb(ctx, obj)
     top = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.01)
     if not robot.reach(top):
-        return SkillResult(False, f"{obj} is out of reach of the arm: {robot.last_reason}")
+        last = robot.last_reason
+        # from a closer base pose, as placing does: the navigation stop is chosen for the support, not the object
+        for stop in APPROACH_STOPS:
+            if _approach_spots(ctx, surface, [top[:2]], stop) and robot.reach(top):
+                break
+            last = robot.last_reason or last
+        else:
+            return SkillResult(False, f"{obj} is out of reach of the arm: {last}")
     err = robot.grasp(obj)
     if err is not None:
         robot.stow()
         return SkillResult(False, f"cannot grasp {obj}: {err}")
-    if not robot.reach((top[0], top[1], top[2] + LIFT_M)):
+    # a high shelf at the edge of the arm's reach: a shorter lift still clears the surface
+    if not any(robot.reach((top[0], top[1], top[2] + lift)) for lift in (LIFT_M, LIFT_M / 2, LIFT_M / 4)):
         robot.release()
         robot.stow()
         return SkillResult(False, f"cannot lift {obj}: {robot.last_reason}")

@@ -1,8 +1,8 @@
 """The five published TGPO plans, executed end to end in the PyBullet house with transition checks.
 
-Plan 0 runs to completion. The others stop at a known physical blocker; until each is
-removed, the test holds the progress made (every step before it succeeds with a passing
-transition check) so that it cannot regress. Raise the numbers when a blocker goes.
+All five complete: every action's skill succeeds and every transition check passes. The
+table keeps the form (actions that must succeed, the blocker after them) so that a plan
+that regresses, or a new fixture that does not complete yet, can be held at its progress.
 """
 
 from __future__ import annotations
@@ -21,8 +21,7 @@ PROGRESS: dict[int, tuple[int, str | None]] = {
     0: (12, None),
     1: (18, None),
     2: (12, None),
-    3: (21, "pick_from_surface conditioner_bottle_72 shower_3: the bottle stands on the shower's top at 2.0 m "
-            "(the layout models the shower as a 2 m box), 1.73 m from the shoulder, beyond the arm's 1.0 m reach"),
+    3: (24, None),
     4: (18, None),
 }
 
