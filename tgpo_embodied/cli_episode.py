@@ -29,7 +29,7 @@ def resolve_task(spec: str | None, task_id: str | None) -> Any:
     from tgpo_embodied.task import TaskError, load_tasks
 
     if spec is not None and spec.startswith(("behavior:", "recombined:")):
-        from tgpo_embodied.behavior_tasks import named_task
+        from tgpo_embodied.behavior.tasks import named_task
 
         try:
             return named_task(spec)
