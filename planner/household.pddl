@@ -1,7 +1,7 @@
 ; tgpo-embodied household domain.
 ;
 ; Written for this project from the interface of the TGPO paper's `domain_final`
-; (28 predicates, 24 actions; names, arities and argument order kept so that the
+; (28 predicates + is_receptacle, 24 actions; names, arities and argument order kept so that the
 ; authors' model outputs and plans stay verifiable). Differences from the published
 ; file, each covered by a test in tests/planner/test_domain.py:
 ;   * place_in_receptacle and hand_over_to_person release the object (the published
@@ -9,6 +9,9 @@
 ;   * heating works: powering on an `is_heating_device` heats what is on or in it, and
 ;     placing something on or in a heating device that is on heats it; powering on an
 ;     `is_heater` heats the heater itself (preheated oven, boiled kettle, lit fireplace);
+;   * a static `is_receptacle` (something with a cavity: the scene graph's `in` parents and
+;     the catalog types with an interior, see planner/state.py) guards placing inside, so
+;     that the planner does not put a book "in" a table lamp or bacon "in" a stove top;
 ;   * the type `object` of the published file is called `item` here, because
 ;     unified-planning rejects a type named `object` below the root; `thing` groups
 ;     everything that is not a room, so that surfaces and receptacles can be furniture,
@@ -59,7 +62,8 @@
     (is_heating_device ?x - physobj)
     (is_heater ?x - physobj)
     (is_heated ?x - physobj)
-    (is_light_on ?x - physobj))
+    (is_light_on ?x - physobj)
+    (is_receptacle ?x - physobj))
 
   ; ------------------------------------------------------------------ moving around
   (:action navigate
@@ -99,7 +103,7 @@
 
   (:action place_in_receptacle
     :parameters (?a - agent ?o - item ?r - thing)
-    :precondition (and (agent_at ?a ?r) (holding ?a ?o) (not (= ?o ?r))
+    :precondition (and (agent_at ?a ?r) (holding ?a ?o) (not (= ?o ?r)) (is_receptacle ?r)
                        (or (not (can_be_opened ?r)) (is_open ?r)))
     :effect (and (not (holding ?a ?o)) (handempty ?a) (item_in_receptacle ?o ?r)
                  (when (and (is_heating_device ?r) (is_powered_on ?r)) (is_heated ?o))))
@@ -115,7 +119,7 @@
   (:action place_next_to_inside
     :parameters (?a - agent ?o - item ?ref - thing ?r - thing)
     :precondition (and (agent_at ?a ?r) (holding ?a ?o) (item_in_receptacle ?ref ?r)
-                       (not (= ?o ?ref)) (not (= ?o ?r))
+                       (not (= ?o ?ref)) (not (= ?o ?r)) (is_receptacle ?r)
                        (or (not (can_be_opened ?r)) (is_open ?r)))
     :effect (and (not (holding ?a ?o)) (handempty ?a) (item_in_receptacle ?o ?r)
                  (next_to ?o ?ref ?r)

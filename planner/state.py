@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 from planner.atoms import Atom, SymbolicState
 from planner.domain import Domain, load_domain
+from scenes.catalog import lookup
 from scenes.graph import SceneGraph
 
 # Head nouns of object types that hold liquid: these objects get the PDDL type
@@ -62,6 +63,18 @@ class UnmappedState:
     key: str
 
 
+def receptacles(graph: SceneGraph) -> set[str]:
+    """Furniture and objects that can hold things inside: what the graph already has something `in`,
+    what says so in its states (`is_receptacle`), and the catalog types with an interior (a
+    cabinet, a fridge, a bowl, a box). The house builder gives exactly these a cavity."""
+    out = {link.parent for link in graph.links if link.kind == "in" and graph.category(link.parent) != "room"}
+    for kind, entities in (("furniture", graph.furnitures), ("object", graph.objects)):
+        for entity in entities:
+            if entity.states.get("is_receptacle") is True or lookup(entity.type or entity.name, kind).spec.interior:
+                out.add(entity.name)
+    return out
+
+
 def object_types(graph: SceneGraph) -> dict[str, str]:
     """Every entity of the graph with its PDDL type."""
     return {name: pddl_type(graph, name) for name in graph.names()}
@@ -76,6 +89,7 @@ def state_from_scene(graph: SceneGraph, domain: Domain | None = None) -> Symboli
         for key, value in entity.states.items():
             if value is True and domain.predicates.get(key) is not None and len(domain.predicates[key]) == 1:
                 atoms.add((key, entity.name))
+    atoms.update(("is_receptacle", name) for name in receptacles(graph))
     for link in graph.links:
         child_type = types.get(link.child)
         parent_type = types.get(link.parent)

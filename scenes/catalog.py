@@ -112,7 +112,7 @@ FURNITURE: dict[str, TypeSpec] = {
     "stove": _wall(0.6, 0.6, 0.9), "stove_oven": _wall(0.6, 0.6, 0.9, door=True), "sink": _wall(0.6, 0.5, 0.9),
     "kitchen_sink": _wall(0.8, 0.6, 0.9), "toilet": _wall(0.4, 0.7, 0.45), "bathtub": _wall(1.7, 0.75, 0.55),
     # a shower is modelled by its shelf (what the graphs put "on" it: bottles, sponges), not its stall walls
-    "shower": _wall(0.9, 0.9, 1.0), "grill": _free(0.9, 0.6, 0.9), "fireplace": _wall(1.2, 0.4, 1.0),
+    "shower": _wall(0.9, 0.9, 1.0), "grill": _free(0.9, 0.6, 0.9), "fireplace": _wall(1.2, 0.5, 1.0, interior=True),
     "towel_rack": _wall(0.6, 0.2, 1.0), "mirror": _wall(0.6, 0.1, 1.6), "coat_rack": _free(0.5, 0.5, 1.7),
     "hanging_rod": _wall(1.2, 0.4, 1.7), "treadmill": _free(0.8, 1.8, 1.3),
     # lamps and electronics
@@ -132,10 +132,14 @@ OBJECTS: dict[str, TypeSpec] = {
     # tableware and kitchen
     "cup": _obj(0.08, 0.08, 0.1, cyl=True), "mug": _obj(0.09, 0.09, 0.1, cyl=True),
     "glass": _obj(0.07, 0.07, 0.12, cyl=True), "wine_glass": _obj(0.08, 0.08, 0.2, cyl=True),
+    "tupperware": _obj(0.2, 0.15, 0.1, interior=True), "container": _obj(0.25, 0.2, 0.15, interior=True),
+    "sack": _obj(0.4, 0.3, 0.45, interior=True), "crate": _obj(0.45, 0.35, 0.3, interior=True),
+    "cooler": _obj(0.5, 0.35, 0.4, interior=True), "lunch_box": _obj(0.25, 0.18, 0.12, interior=True),
+    "bucket": _obj(0.3, 0.3, 0.32, cyl=True, interior=True),
     "plate": _obj(0.25, 0.25, 0.02, cyl=True), "bowl": _obj(0.18, 0.18, 0.08, cyl=True, interior=True),
     "bottle": _obj(0.08, 0.08, 0.28, cyl=True), "jar": _obj(0.1, 0.1, 0.14, cyl=True, interior=True),
     "can": _obj(0.07, 0.07, 0.12, cyl=True), "pot": _obj(0.25, 0.25, 0.16, cyl=True, interior=True),
-    "pan": _obj(0.28, 0.28, 0.06, cyl=True), "kettle": _obj(0.18, 0.18, 0.22, cyl=True),
+    "pan": _obj(0.28, 0.28, 0.06, cyl=True, interior=True), "kettle": _obj(0.18, 0.18, 0.22, cyl=True),
     "teapot": _obj(0.18, 0.15, 0.16), "spoon": _obj(0.04, 0.18, 0.02), "knife": _obj(0.03, 0.25, 0.02),
     "fork": _obj(0.03, 0.19, 0.02), "spatula": _obj(0.08, 0.3, 0.02), "ladle": _obj(0.08, 0.3, 0.03),
     "cutting_board": _obj(0.4, 0.28, 0.02), "tray": _obj(0.45, 0.32, 0.03, interior=True),
@@ -183,7 +187,7 @@ OBJECTS: dict[str, TypeSpec] = {
     "gloves": _obj(0.2, 0.12, 0.04), "tie": _obj(0.1, 0.3, 0.02), "shoes": _obj(0.3, 0.3, 0.12),
     "shoe": _obj(0.12, 0.3, 0.12), "sneaker": _obj(0.12, 0.3, 0.12), "slippers": _obj(0.25, 0.28, 0.08),
     "hanger": _obj(0.42, 0.03, 0.2), "umbrella": _obj(0.08, 0.08, 0.9, cyl=True),
-    "backpack": _obj(0.32, 0.2, 0.45), "bag": _obj(0.35, 0.2, 0.3), "handbag": _obj(0.3, 0.12, 0.22),
+    "backpack": _obj(0.32, 0.2, 0.45, interior=True), "bag": _obj(0.35, 0.2, 0.3, interior=True), "handbag": _obj(0.3, 0.12, 0.22),
     "suitcase": _obj(0.45, 0.25, 0.65), "keys": _obj(0.08, 0.05, 0.02), "key": _obj(0.06, 0.03, 0.01),
     "glasses": _obj(0.15, 0.06, 0.04), "sunglasses": _obj(0.15, 0.06, 0.04), "jewelry_box": _obj(0.2, 0.14, 0.08),
     "laundry_basket": _obj(0.5, 0.35, 0.4, interior=True), "hamper": _obj(0.45, 0.35, 0.55, interior=True),
@@ -197,7 +201,7 @@ OBJECTS: dict[str, TypeSpec] = {
     "bath_mat": _obj(0.6, 0.4, 0.01), "water_bottle": _obj(0.07, 0.07, 0.24, cyl=True),
     # bigger things people put anywhere
     "bicycle": _obj(1.7, 0.5, 1.0), "car": _obj(4.2, 1.8, 1.45), "stuffed_animal": _obj(0.25, 0.2, 0.3),
-    "teddy_bear": _obj(0.25, 0.2, 0.3), "toolbox": _obj(0.45, 0.22, 0.22), "first_aid_kit": _obj(0.25, 0.1, 0.18),
+    "teddy_bear": _obj(0.25, 0.2, 0.3), "toolbox": _obj(0.45, 0.22, 0.22, interior=True), "first_aid_kit": _obj(0.25, 0.1, 0.18),
     "flashlight": _obj(0.05, 0.2, 0.05), "lantern": _obj(0.15, 0.15, 0.3, cyl=True),
     "microwave": _obj(0.5, 0.4, 0.3),
 }

@@ -287,7 +287,9 @@ class _Sizer:
         w0, d0, h0 = node.w, node.d, node.h
         if node.on or node.inn:
             node.shape = "box"   # a packing needs a flat rectangular top / floor
-        node.hollow = bool(node.inn) or (node.kind == "furniture" and node.spec.interior)
+        # exactly the receptacles of planner/state.py: `in` children, a catalog interior or the is_receptacle state
+        declared = getattr(self.graph.entity(name), "states", {}).get("is_receptacle") is True
+        node.hollow = bool(node.inn) or node.spec.interior or declared
         if node.hollow and node.kind == "furniture" and not node.spec.interior:
             self.report.append(f"{node.name} ({node.type}) has no interior in the catalog: "
                                f"made hollow to hold {len(node.inn)} thing(s) in it")

@@ -147,7 +147,7 @@ SMALL_GOAL = [Literal(("is_heated", "cup_3")), Literal(("is_filled", "cup_3")),
 
 def test_domain_parses_in_unified_planning() -> None:
     problem = up_problem(SMALL_OBJECTS, SMALL_INIT, SMALL_GOAL)
-    assert len(problem.fluents) == 28
+    assert len(problem.fluents) == 29
     assert len(problem.actions) == 24
     kind = problem.kind
     for feature in ("CONDITIONAL_EFFECTS", "FORALL_EFFECTS", "EXISTENTIAL_CONDITIONS",
@@ -183,7 +183,7 @@ PREDICATES = {
     "is_open": 1, "is_cleaning_tool": 1, "is_clean": 1, "requires_water_to_clean": 1,
     "require_floor_cleaner": 1, "is_floor_cleaner": 1, "has_faucet": 1, "is_filled": 1,
     "can_dispense": 1, "is_powerable": 1, "is_powered_on": 1, "is_heating_device": 1,
-    "is_heater": 1, "is_heated": 1, "is_light_on": 1,
+    "is_heater": 1, "is_heated": 1, "is_light_on": 1, "is_receptacle": 1,
 }
 ACTIONS = {
     "navigate": 3, "pick_from_surface": 3, "pick_from_receptacle": 3, "place_on_surface": 3,
@@ -196,7 +196,7 @@ ACTIONS = {
 
 
 def test_interface_predicates_and_actions() -> None:
-    assert len(PREDICATES) == 28 and len(ACTIONS) == 24
+    assert len(PREDICATES) == 29 and len(ACTIONS) == 24   # the published 28 and our is_receptacle
     assert {p: len(args) for p, args in DOMAIN.predicates.items()} == PREDICATES
     assert {a: len(s.parameters) for a, s in DOMAIN.actions.items()} == ACTIONS
 
@@ -284,11 +284,12 @@ CASES = [
                                add="(handempty agent_0)"))),
     Case("(place_in_receptacle agent_0 apple_14 fridge_4)",
          before="""(agent_at agent_0 fridge_4) (holding agent_0 apple_14) (can_be_opened fridge_4)
-                   (is_open fridge_4)""",
+                   (is_open fridge_4) (is_receptacle fridge_4)""",
          add="(handempty agent_0) (item_in_receptacle apple_14 fridge_4)",
          delete="(holding agent_0 apple_14)",
          violations=(Violation("(or (not (can_be_opened fridge_4)) (is_open fridge_4))",
                                remove="(is_open fridge_4)"),
+                     Violation("(is_receptacle fridge_4)", remove="(is_receptacle fridge_4)"),
                      Violation("(not (= cup_12 cup_12))",
                                add="(agent_at agent_0 cup_12) (holding agent_0 cup_12)",
                                action="(place_in_receptacle agent_0 cup_12 cup_12)"))),
@@ -301,7 +302,7 @@ CASES = [
                                add="(can_only_place_one_object table_3)"))),
     Case("(place_next_to_inside agent_0 apple_14 cup_12 fridge_4)",
          before="""(agent_at agent_0 fridge_4) (holding agent_0 apple_14) (item_in_receptacle cup_12 fridge_4)
-                   (can_be_opened fridge_4) (is_open fridge_4)""",
+                   (can_be_opened fridge_4) (is_open fridge_4) (is_receptacle fridge_4)""",
          add="""(handempty agent_0) (item_in_receptacle apple_14 fridge_4)
                 (next_to apple_14 cup_12 fridge_4)""",
          delete="(holding agent_0 apple_14)",
@@ -452,7 +453,8 @@ def test_action_cases_agree_with_unified_planning(up_universe: UpReplay) -> None
 
 
 def test_place_in_receptacle_releases_the_object() -> None:
-    state = SymbolicState(OBJECTS, atoms("(agent_at agent_0 fridge_4) (holding agent_0 apple_14)"))
+    state = SymbolicState(OBJECTS, atoms("(agent_at agent_0 fridge_4) (holding agent_0 apple_14) "
+                                         "(is_receptacle fridge_4)"))
     after = SIM.apply(state, act("(place_in_receptacle agent_0 apple_14 fridge_4)"))
     assert not after.holds(("holding", "agent_0", "apple_14"))
     assert after.holds(("handempty", "agent_0"))
@@ -491,7 +493,7 @@ def test_power_on_heating_device_heats_items_on_and_in_it() -> None:
 def test_placing_on_or_in_a_powered_on_heating_device_heats_the_item(action: str, receptacle: bool) -> None:
     support = "item_in_receptacle" if receptacle else "item_on_surface"
     before = atoms(f"""(agent_at agent_0 microwave_7) (holding agent_0 apple_14)
-                       (is_heating_device microwave_7) (is_powerable microwave_7)
+                       (is_heating_device microwave_7) (is_powerable microwave_7) (is_receptacle microwave_7)
                        ({support} cup_12 microwave_7)""")
     on = SymbolicState(OBJECTS, before | atoms("(is_powered_on microwave_7)"))
     assert SIM.apply(on, act(action)).holds(("is_heated", "apple_14"))
