@@ -29,6 +29,7 @@ from skills.base import ExecutionContext
 from skills.check import observe
 from skills.executor import ActionRecord, execute_plan
 from skills.house import open_house
+from tgpo_embodied.behavior.actions import export_plan
 from tgpo_embodied.policy import PolicyError, PolicyRequest, SubgoalPolicy
 from tgpo_embodied.task import Task, write_json_atomic
 
@@ -101,8 +102,12 @@ class EpisodeReport:
         return [a.action for a in self.actions if a.ok]
 
     def to_dict(self) -> dict[str, Any]:
+        """The report as JSON data, with the executed plan and its BEHAVIOR-1K primitives (paper, tab:action_mapping;
+        primitive None where BEHAVIOR has none)."""
         data = asdict(self)
         data["executed_plan"] = self.plan
+        steps = export_plan([GroundAction.parse(a) for a in self.plan], strict=False)
+        data["behavior_primitives"] = [step.to_json() for step in steps]
         return data
 
 

@@ -53,6 +53,9 @@ def test_the_reference_policy_completes_a_task_in_the_house(verifier, tmp_path):
     write_report(report, tmp_path / "report.json")
     data = json.loads((tmp_path / "report.json").read_text())
     assert data["sr"] == 1.0 and data["oracle"] is True and data["executed_plan"] == report.plan
+    assert data["behavior_primitives"][-1] == {"primitive": "TOGGLE_ON", "target": "floor_lamp_8",
+                                               "action": "(power_on agent_0 floor_lamp_8)"}
+    assert len(data["behavior_primitives"]) == len(report.plan)
     assert not list(tmp_path.glob(".report.json.*"))        # no temporary file left behind
 
 
