@@ -55,11 +55,16 @@ def main() -> None:
     parser.add_argument("--json", default=None, help="results file (default benchmarks/results/episodes-SUITE.json)")
     args = parser.parse_args()
     tasks = suite_tasks(args.suite)
-    rows = []
+    rows: list[dict] = []
+    skipped: list[dict] = []
     with Verifier(time_limit_s=args.time_limit) as verifier:
         policy = ReferencePolicy(verifier)
         bar = tqdm(total=len(tasks) * args.seeds, desc=f"episodes ({args.suite})", unit="episode")
         for task in tasks:
+            if not task.goal.conditions:    # every goal atom is outside the domain: nothing to measure
+                skipped.append({"task": task.id, "unsupported": task.unsupported})
+                bar.update(args.seeds)
+                continue
             symbolic = policy.answer(PolicyRequest(task.instruction, task.scene, task.goal)).verification
             for seed in range(args.seeds):
                 report = run_episode(task, policy, verifier=verifier, failure_prob=args.failure_prob, seed=seed,
@@ -88,8 +93,12 @@ def main() -> None:
     }
     print(f"\nmean SR {summary['mean_sr']:.2f} (symbolic, verifier only: {summary['mean_symbolic_sr']:.2f}), "
           f"feasible {summary['feasible']}/{len(rows)}, median wall {summary['median_wall_s']:.1f} s per episode")
+    if skipped:
+        print(f"not expressible in the domain (empty goal after import, not counted): "
+              f"{', '.join(s['task'] for s in skipped)}")
+    summary["not_expressible"] = [s["task"] for s in skipped]
     out = Path(args.json) if args.json else REPO / "benchmarks" / "results" / f"episodes-{args.suite}.json"
-    write_json_atomic(out, {"summary": summary, "rows": rows})
+    write_json_atomic(out, {"summary": summary, "rows": rows, "not_expressible": skipped})
     print(f"written {out}")
 
 

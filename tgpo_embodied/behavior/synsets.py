@@ -45,7 +45,7 @@ FURNITURE_LEMMAS = frozenset({
     "driveway", "hallstand", "swivel_chair", "tabletop", "tree", "wall_nail", "shower", "chest_of_drawers",
 })
 
-_ABILITY_STATES = (("openable", "can_be_opened"), ("toggleable", "is_powerable"),
+_ABILITY_STATES = (("openable", "can_be_opened"), ("toggleable", "is_powerable"), ("fillable", "is_receptacle"),
                    ("heatSource", "is_heating_device"), ("particleRemover", "is_cleaning_tool"))
 
 
