@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 from scenes.graph import SceneGraphError
 from tgpo_embodied.cli_base import EXIT_BAD_INPUT, EXIT_OK, UsageError, read_text
 from tgpo_embodied.cli_episode import add_episode_parser
+from tgpo_embodied.cli_eval import add_eval_parser
 
 if TYPE_CHECKING:
     from planner.verifier import VerificationResult
@@ -292,6 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds of simulated time to settle the house first (default 1)")
     r.set_defaults(func=cmd_sim_run)
     add_episode_parser(sub)
+    add_eval_parser(sub)
     return parser
 
 

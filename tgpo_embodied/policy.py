@@ -27,6 +27,8 @@ class PolicyRequest:
     instruction: str
     scene: SceneGraph
     goal: GoalSpec | None = None
+    #: For sampling policies: the same (request, seed) gives the same output.
+    seed: int = 0
 
 
 @runtime_checkable

@@ -1,0 +1,132 @@
+"""`tgpo eval`: a policy over task files or splits, verified; per-task records, a summary table and plots.
+
+Writes OUT/records.jsonl (one verified output per task and seed), OUT/summary.json (per
+category: n, sr_mean, sr_std, feas_mean, comp_mean, time_mean_s), OUT/summary.md (the
+paper's table layout) and OUT/plots/sr_vs_*.png; all files are written atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from tgpo_embodied.cli_base import EXIT_OK, UsageError
+
+POLICIES = ("reference", "random")
+SPLITS = ("train", "test-easy", "test-complex", "test-abstract", "test-human")
+
+
+def resolve_tasks(specs: list[str], data_dir: Path) -> list[Any]:
+    """Tasks from JSONL/JSON files, folders of them, split names (in `data_dir`) and suites (behavior, recombined)."""
+    from tgpo_embodied.task import TaskError, load_tasks
+
+    tasks: list[Any] = []
+    for spec in specs:
+        if spec in ("behavior", "recombined"):
+            tasks.extend(_suite(spec))
+            continue
+        path = Path(spec)
+        if not path.exists() and spec in SPLITS:
+            path = data_dir / f"{spec.replace('-', '_')}.jsonl"
+        if path.is_dir():
+            files = sorted(path.glob("*.jsonl"))
+            if not files:
+                raise UsageError(f"{path} holds no .jsonl task files")
+        elif path.exists():
+            files = [path]
+        else:
+            hint = f" (a split name looks in {data_dir}; build one with 'tgpo data build')" if spec in SPLITS else ""
+            raise UsageError(f"no task file, folder or split {spec!r}{hint}")
+        for file in files:
+            try:
+                tasks.extend(load_tasks(file))
+            except TaskError as err:
+                raise UsageError(str(err)) from None
+    if not tasks:
+        raise UsageError("no tasks to evaluate")
+    return tasks
+
+
+def _suite(name: str) -> list[Any]:
+    from tgpo_embodied.behavior import CHALLENGE_ACTIVITIES
+    from tgpo_embodied.behavior.recombine import RECOMBINED_TASKS
+    from tgpo_embodied.behavior.tasks import named_task
+
+    if name == "recombined":
+        return [named_task(f"recombined:{i}") for i in range(1, len(RECOMBINED_TASKS) + 1)]
+    # activities whose whole goal lies outside the domain have nothing to measure
+    return [t for t in (named_task(f"behavior:{a}") for a in CHALLENGE_ACTIVITIES) if t.goal.conditions]
+
+
+def make_policy(name: str, verifier: Any) -> Any:
+    if name == "reference":
+        from tgpo_embodied.reference_policy import ReferencePolicy
+
+        return ReferencePolicy(verifier)
+    if name == "random":
+        from tgpo_embodied.baselines import RandomPolicy
+
+        return RandomPolicy()
+    raise UsageError(f"unknown policy {name!r}; available: {', '.join(POLICIES)}")
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from planner.verifier import Verifier
+    from tgpo_embodied.eval_plots import plot_scalability
+    from tgpo_embodied.evaluation import evaluate, summarise, summary_markdown
+    from tgpo_embodied.task import write_json_atomic, write_text_atomic
+
+    if args.seeds < 1:
+        raise UsageError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.policy not in POLICIES:
+        raise UsageError(f"unknown policy {args.policy!r}; available: {', '.join(POLICIES)}")
+    tasks = resolve_tasks(args.tasks, Path(args.data))
+    if args.limit is not None:
+        tasks = tasks[: args.limit]
+    out = Path(args.out)
+    seeds = list(range(args.seeds))
+    with Verifier(workers=args.workers, time_limit_s=args.time_limit) as verifier:
+        policy = make_policy(args.policy, verifier)
+        with tqdm(total=len(tasks) * len(seeds), desc=f"eval {policy.name}", unit="task", file=sys.stderr) as bar:
+            records = evaluate(tasks, policy, verifier, seeds, progress=bar)
+    summary = summarise(records)
+    write_text_atomic(out / "records.jsonl", (json.dumps(r.to_dict()) + "\n" for r in records))
+    write_json_atomic(out / "summary.json", {
+        "policy": policy.name, "oracle": policy.is_oracle, "seeds": len(seeds), "tasks": len(tasks),
+        "categories": {c: vars(s) for c, s in summary.items()}})
+    table = summary_markdown(policy.name, summary)
+    write_text_atomic(out / "summary.md", [table])
+    plots = plot_scalability(records, out / "plots", f"{policy.name}, {len(tasks)} tasks")
+    print(table)
+    print(f"records {out / 'records.jsonl'}\nsummary {out / 'summary.json'}, {out / 'summary.md'}\n"
+          f"plots   {', '.join(str(p) for p in plots)}")
+    return EXIT_OK
+
+
+def add_eval_parser(sub: Any) -> None:
+    e = sub.add_parser(
+        "eval", help="evaluate a policy on task files or splits: SR, feasibility, completion per category",
+        description="Run a policy on every task (and seed), verify each output with the planner, and write "
+                    "per-task records, a summary per category (SR mean ± std over seeds, feasibility, "
+                    "completion, planning time) as JSON and markdown in the layout of the paper's tables, and "
+                    "plots of SR against scene size, plan length, abstraction ratio and preconditions per "
+                    "action. Exit 0 when it ran, 2 on unusable input.")
+    e.add_argument("--policy", default="reference", help=f"policy: {', '.join(POLICIES)} (default reference)")
+    e.add_argument("--tasks", nargs="+", required=True, metavar="FILE_OR_SPLIT",
+                   help="task files (.jsonl/.json), folders of .jsonl files, split names "
+                        f"({', '.join(SPLITS)}, looked up in --data) or suites (behavior, recombined)")
+    e.add_argument("--data", default="data", help="folder of the splits (default data)")
+    e.add_argument("--seeds", type=int, default=1, help="outputs per task, seeds 0..N-1 (default 1)")
+    e.add_argument("--limit", type=int, help="evaluate only the first N tasks")
+    e.add_argument("--workers", type=int, default=1, help="planner worker processes (default 1)")
+    e.add_argument("--time-limit", type=float, default=10.0, help="seconds per planner call (default 10)")
+    e.add_argument("--out", default="runs/eval", help="output folder (default runs/eval)")
+    e.set_defaults(func=cmd_eval)
+
+
+__all__ = ["add_eval_parser", "cmd_eval", "resolve_tasks"]
