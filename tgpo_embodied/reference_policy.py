@@ -33,8 +33,10 @@ _HELPERS: dict[str, tuple[str, ...]] = {
     "is_heated": ("is_heating_device",),
     "is_light_on": (),
 }
-#: At most this many realisations of the any-of groups are tried before giving up.
-MAX_REALISATIONS = 12
+#: Alternatives considered per goal condition (an any-of group's members, expanded).
+MAX_ALTERNATIVES = 16
+#: Verifications one answer may cost before the best output so far is returned.
+MAX_VERIFICATIONS = 60
 
 
 def _phase(lit: Literal) -> int:
@@ -236,27 +238,56 @@ class ReferencePolicy:
         return self.answer(request).output.to_text()
 
     def answer(self, request: PolicyRequest) -> ReferenceAnswer:
-        """The first candidate that verifies feasible with the goal met, else the best one tried."""
+        """The first candidate that verifies feasible with the goal met, else the best one tried.
+
+        Realisations are searched by coordinate ascent over the goal's conditions: start
+        from each condition's first realisation, then change one condition at a time and
+        keep a change that raises the reward. That costs the sum, not the product, of the
+        conditions' alternatives (an abstract goal with six any-of groups of four would
+        otherwise need 4096 verifications); at most MAX_VERIFICATIONS are made.
+        """
         if request.goal is None:
             raise PolicyError("the reference policy is an oracle: it needs the task's goal specification")
         state = state_from_scene(request.scene, self.verifier.domain)
-        best: ReferenceAnswer | None = None
+        options = [list(itertools.islice(_choices(c), MAX_ALTERNATIVES)) for c in request.goal.conditions]
         tried = 0
-        for literals in itertools.islice(realisations(request.goal.conditions), MAX_REALISATIONS):
+
+        def attempt(choice: list[int]) -> ReferenceAnswer:
+            nonlocal tried
+            literals = [lit for opts, k in zip(options, choice, strict=True) for lit in opts[k]]
+            best_here: ReferenceAnswer | None = None
             for output in (decompose(literals, state), decompose(literals, state, with_picks=False),
                            single_step(literals, state)):
                 tried += 1
-                result = self.verifier.verify(state, output.to_text(), request.goal)
-                answer = ReferenceAnswer(output, result, tried)
-                if result.feasible and result.r_comp == 1.0:
+                answer = ReferenceAnswer(output, self.verifier.verify(state, output.to_text(), request.goal), tried)
+                if _complete(answer):
                     return answer
-                if best is None or result.reward > best.verification.reward:
-                    best = answer
-        if best is None:   # an empty goal: nothing to do
+                if best_here is None or answer.verification.reward > best_here.verification.reward:
+                    best_here = answer
+            assert best_here is not None
+            return best_here
+
+        if not options:    # an empty goal: nothing to do
             output = PolicyOutput(trace=(), subgoals=())
-            best = ReferenceAnswer(output, self.verifier.verify(state, output.to_text(), request.goal), tried)
+            return ReferenceAnswer(output, self.verifier.verify(state, output.to_text(), request.goal), 0)
+        choice = [0] * len(options)
+        best = attempt(choice)
+        for i, opts in enumerate(options):
+            for k in range(1, len(opts)):
+                if _complete(best) or tried >= MAX_VERIFICATIONS:
+                    best.candidates_tried = tried
+                    return best
+                candidate = [*choice[:i], k, *choice[i + 1:]]
+                answer = attempt(candidate)
+                if answer.verification.reward > best.verification.reward:
+                    best, choice = answer, candidate
+        best.candidates_tried = tried
         return best
 
 
-__all__ = ["MAX_REALISATIONS", "ReferenceAnswer", "ReferencePolicy", "decompose", "order_literals",
+def _complete(answer: ReferenceAnswer) -> bool:
+    return answer.verification.feasible and answer.verification.r_comp == 1.0
+
+
+__all__ = ["MAX_ALTERNATIVES", "MAX_VERIFICATIONS", "ReferenceAnswer", "ReferencePolicy", "decompose", "order_literals",
            "realisations", "single_step"]
