@@ -46,6 +46,7 @@ from __future__ import annotations
 import math
 import random
 import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from scenes.catalog import TypeSpec, lookup
@@ -86,6 +87,11 @@ STEP = 0.05
 ROBOT_RADIUS = 0.35     # clearance radius used for spawn points
 REACH_M = 0.5           # furniture packing keeps an object's centre this near an accessible edge where it can
 PLACE_MARGIN = 0.25     # at most this free strip is left between an accessible edge and the first row
+RESERVE_PAD = 0.08      # a reserved footprint's slack: the place skills' clearance, spot grid and wall margin
+RESERVE_PREFIX = "\0reserve:"   # packing key of a reserved object's free space (never an entity name)
+
+#: What a goal will put where: support or receptacle name -> [(object, "on" | "in"), ...].
+Reserve = Mapping[str, Sequence[tuple[str, str]]]
 
 HUB_WORDS = frozenset({"corridor", "hallway", "hall", "entryway", "entrance", "foyer", "staircase",
                        "stairs", "stairway", "landing", "lobby", "passage"})
@@ -193,7 +199,8 @@ def _edge_layout(packed: list[tuple[str, float, float]], sizes: dict[str, tuple[
 
 
 def _fit(items: list[tuple[str, float, float]], width: float, depth: float, cap: float, edges: int = 0,
-         heights: dict[str, float] | None = None) -> tuple[float, float, list[tuple[str, float, float]]]:
+         heights: dict[str, float] | None = None,
+         compact: bool = False) -> tuple[float, float, list[tuple[str, float, float]]]:
     """The smallest (width, depth), grown from the given one, whose shelf packing holds `items`.
 
     Width grows first (in STEP up to `cap`), then depth; the packing comes back as offsets
@@ -201,7 +208,9 @@ def _fit(items: list[tuple[str, float, float]], width: float, depth: float, cap:
     packed deepest first and the packing is centred on the area; with 1 or 2 (furniture)
     they are packed shallowest first (then lowest, from `heights`), and the rows are laid
     out from the accessible edges inward (`_edge_layout`), so that the shallow, small
-    things lie nearest where the arm comes from.
+    things lie nearest where the arm comes from. With `compact` (an object grown for a
+    reserve) the width up to `cap` whose packing has the shortest longer side is taken
+    instead, so the object stays about square (and within reach, and small in the hand).
     """
     if edges:
         hs = heights or {}
@@ -210,11 +219,18 @@ def _fit(items: list[tuple[str, float, float]], width: float, depth: float, cap:
         items = sorted(items, key=lambda it: (-it[2], -it[1], it[0]))
     width = max(width, max(w for _, w, _ in items) + 2 * GAP)
     w = width
+    best: tuple[tuple[float, float], float] | None = None
     while True:
         packed, need_d, used_w = _shelf(items, w)
+        if compact:
+            key = (round(max(w, depth, need_d), 9), round(w * max(depth, need_d), 9))
+            best = (key, w) if best is None or key < best[0] else best
         if need_d <= depth + 1e-9 or w >= max(cap, width) - 1e-9:
             break
         w = min(w + STEP, max(cap, width))
+    if best is not None and best[1] != w:
+        w = best[1]
+        packed, need_d, used_w = _shelf(items, w)
     depth = max(depth, need_d)
     if edges:
         sizes = {n: (iw, idp) for n, iw, idp in items}
@@ -230,10 +246,11 @@ def _fmt(w: float, d: float, h: float) -> str:
 class _Sizer:
     """Sizes every furniture piece and object of a graph: catalog, shrink, stretch, packing."""
 
-    def __init__(self, graph: SceneGraph, report: list[str]):
+    def __init__(self, graph: SceneGraph, report: list[str], reserve: Reserve | None = None):
         self.graph = graph
         self.report = report
         self.nodes: dict[str, _Node] = {}
+        self._sized: set[str] = set()      # done, or being sized (a reserve may size another tree first)
         held = {h for a in (*graph.agents, *graph.persons) for h in a.held}
         frontier = list(held)
         while frontier:   # whatever sits on or in a held thing travels with it
@@ -257,6 +274,49 @@ class _Sizer:
                 (self.nodes[link.parent].on if link.kind == "on" else self.nodes[link.parent].inn).append(link.child)
         for name in sorted(held):
             report.append(f"{name} is held (or carried by something held): not placed")
+        self.reserve = self._read_reserve(reserve or {})
+
+    def _read_reserve(self, reserve: Reserve) -> dict[str, list[tuple[str, str]]]:
+        """The usable part of `reserve`: placed supports, known objects, not already there (the rest is reported)."""
+        known = {o.name for o in self.graph.objects}
+        out: dict[str, list[tuple[str, str]]] = {}
+        for support, items in reserve.items():
+            for obj, rel in items:
+                if rel not in ("on", "in"):
+                    raise ValueError(f"reserve for {support}: relation of {obj} must be 'on' or 'in', not {rel!r}")
+                if support not in self.nodes:
+                    self.report.append(f"reserve: {support} is not placed (held, unknown or a room): "
+                                       f"no room kept for {obj} {rel} it")
+                    continue
+                if obj not in known or obj == support:
+                    self.report.append(f"reserve: {obj} is not an object of the graph: no room kept {rel} {support}")
+                    continue
+                link = self.graph.parent(obj)
+                if link is not None and link.parent == support and link.kind == rel:
+                    continue   # already there: packed as a child
+                if (obj, rel) not in out.setdefault(support, []):
+                    out[support].append((obj, rel))
+        return {s: items for s, items in out.items() if items}
+
+    def _reserved_size(self, obj: str) -> tuple[float, float, float]:
+        """The footprint and height (w, d, h) that a reserved object needs: its sized body, else its catalog size."""
+        if obj in self.nodes and obj not in self._sized:
+            self._size(obj)
+        node = self.nodes.get(obj)
+        if node is not None and node.env_w > 0.0:
+            return node.w, node.d, node.h
+        if node is not None:    # being sized (the support is on or in it): its catalog size
+            return node.spec.size
+        return lookup(self.graph.entity(obj).type, "object").spec.size  # type: ignore[arg-type]
+
+    def _phantoms(self, name: str, rel: str) -> list[tuple[str, float, float, float]]:
+        """Free-space stand-ins (key, w, d, h) for the objects reserved `rel` `name`, padded for the place skills."""
+        out = []
+        for obj, r in self.reserve.get(name, []):
+            if r == rel:
+                w, d, h = self._reserved_size(obj)
+                out.append((f"{RESERVE_PREFIX}{obj}", w + RESERVE_PAD, d + RESERVE_PAD, h))
+        return out
 
     def run(self, roots: list[str]) -> None:
         for root in roots:
@@ -281,18 +341,26 @@ class _Sizer:
 
     def _size(self, name: str) -> None:
         """Bottom-up: size children first, then stretch this node until they all fit."""
+        if name in self._sized:
+            return
+        self._sized.add(name)
         node = self.nodes[name]
         for child in node.on + node.inn:
             self._size(child)
+        on_res, in_res = self._phantoms(name, "on"), self._phantoms(name, "in")
         w0, d0, h0 = node.w, node.d, node.h
-        if node.on or node.inn:
+        if node.on or node.inn or on_res or in_res:
             node.shape = "box"   # a packing needs a flat rectangular top / floor
         # exactly the receptacles of planner/state.py: `in` children, a catalog interior or the is_receptacle state
         declared = getattr(self.graph.entity(name), "states", {}).get("is_receptacle") is True
         node.hollow = bool(node.inn) or node.spec.interior or declared
+        if in_res and not node.hollow:
+            node.hollow = True
+            self.report.append(f"reserve: {node.name} ({node.type}) made hollow to hold "
+                               f"{', '.join(k[len(RESERVE_PREFIX):] for k, *_ in in_res)} in it")
         if node.hollow and node.kind == "furniture" and not node.spec.interior:
             self.report.append(f"{node.name} ({node.type}) has no interior in the catalog: "
-                               f"made hollow to hold {len(node.inn)} thing(s) in it")
+                               f"made hollow to hold {len(node.inn) + len(in_res)} thing(s) in it")
         if node.kind == "furniture":
             can_open = bool(getattr(self.graph.entity(name), "states", {}).get("can_be_opened", False))
             node.door = node.spec.has_door or (node.hollow and can_open)
@@ -300,38 +368,47 @@ class _Sizer:
         if node.hollow and node.kind == "furniture":
             plinth_h = max(0.0, MIN_CAVITY_H - node.cavity_dims()[2])
             node.h += plinth_h
-        cap = MAX_FURN_W if node.kind == "furniture" else MAX_OBJ_W
         env_w, env_d = node.w, node.d
         on_items = [(c, self.nodes[c].env_w, self.nodes[c].env_d) for c in node.on]
         in_items = [(c, self.nodes[c].env_w, self.nodes[c].env_d) for c in node.inn]
         heights = {c: self.nodes[c].env_h for c in node.on + node.inn}
+        # reserved objects are packed with the children, as free space (their packed spots are dropped below)
+        on_items += [(k, w, d) for k, w, d, _ in on_res]
+        in_items += [(k, w, d) for k, w, d, _ in in_res]
+        heights.update({k: h for k, _, _, h in on_res + in_res})
         # accessible edges (see `_edge_layout`): a wall piece is reached from its front only, a free one
         # from its front and back aisles, a cavity through its front; an object's packing stays centred
         furniture = node.kind == "furniture"
         on_edges = (1 if node.spec.placement == "wall" else 2) if furniture else 0
         in_edges = 1 if furniture else 0
+        compact = not furniture and bool(on_res or in_res)
+        cap = MAX_FURN_W if node.kind == "furniture" else MAX_OBJ_W
+        if compact:
+            cap = MAX_CAVITY_W   # a compact object may be wider than MAX_OBJ_W if that keeps it about square
         for _ in range(6):
             changed = False
             if on_items:
-                if node.kind == "object" and len(on_items) == 1:
+                if node.kind == "object" and len(on_items) == 1 and not on_res:
                     _, cw, cd = on_items[0]
                     node.on_pack = [(on_items[0][0], 0.0, 0.0)]
                     env_w, env_d = max(node.w, cw), max(node.d, cd)
                 else:
-                    w, d, packed = _fit(on_items, node.w, node.d, cap, on_edges, heights)
+                    w, d, packed = _fit(on_items, node.w, node.d, cap, on_edges, heights, compact)
                     changed |= w > node.w + 1e-9 or d > node.d + 1e-9
                     node.w, node.d, node.on_pack = max(node.w, w), max(node.d, d), packed
             if in_items:
                 cw, cd, ch = node.cavity_dims()
-                w, d, packed = _fit(in_items, cw, cd, min(cap, MAX_CAVITY_W), in_edges, heights)
-                need_h = max(self.nodes[c].env_h for c, _, _ in in_items) + GAP
+                w, d, packed = _fit(in_items, cw, cd, min(cap, MAX_CAVITY_W), in_edges, heights, compact)
+                need_h = max(heights[c] for c, _, _ in in_items) + GAP
                 dw, dd, dh = max(0.0, w - cw), max(0.0, d - cd), max(0.0, need_h - ch)
                 changed |= dw > 1e-9 or dd > 1e-9 or dh > 1e-9
                 node.w, node.d, node.h = node.w + dw, node.d + dd, node.h + dh
                 node.in_pack = packed
             if not changed:
                 break
-        if node.kind == "object" and len(node.on) == 1:
+        node.on_pack = [it for it in node.on_pack if not it[0].startswith(RESERVE_PREFIX)]
+        node.in_pack = [it for it in node.in_pack if not it[0].startswith(RESERVE_PREFIX)]
+        if node.kind == "object" and len(node.on) == 1 and not on_res:
             env_w, env_d = max(node.w, env_w), max(node.d, env_d)
         else:
             env_w, env_d = node.w, node.d
@@ -339,7 +416,7 @@ class _Sizer:
             node.w = node.d = max(node.w, node.d)
             env_w, env_d = max(env_w, node.w), max(env_d, node.d)
         node.env_w, node.env_d = env_w, env_d
-        node.env_h = node.h + max((self.nodes[c].env_h for c in node.on), default=0.0)
+        node.env_h = node.h + max([self.nodes[c].env_h for c in node.on] + [h for *_, h in on_res], default=0.0)
         if (node.w, node.d, node.h) != (w0, d0, h0):
             what = []
             if node.on:
@@ -348,8 +425,14 @@ class _Sizer:
                 what.append(f"{len(node.inn)} in it")
             if plinth_h > 1e-9:
                 what.append(f"a {MIN_CAVITY_H:.2f} m cavity over its {PLINTH_Z:.2f} m plinth")
+            for rel, res in (("on", on_res), ("in", in_res)):
+                if res:
+                    what.append(f"room reserved {rel} it for {', '.join(k[len(RESERVE_PREFIX):] for k, *_ in res)}")
             self.report.append(f"stretched {node.name} ({node.type}) from {_fmt(w0, d0, h0)} to "
                                f"{_fmt(node.w, node.d, node.h)} to hold {' and '.join(what)}")
+        elif on_res or in_res:
+            names = ", ".join(k[len(RESERVE_PREFIX):] for k, *_ in on_res + in_res)
+            self.report.append(f"reserve: {node.name} ({node.type}) already has room for {names}")
 
 
 # ---------------------------------------------------------------------- rooms
@@ -560,11 +643,17 @@ def _furniture_plan(node: _Node, room: str, x0: float, y_back: float, facing: in
                          against_wall)
 
 
-def plan_layout(graph: SceneGraph, *, seed: int = 0) -> HouseLayout:
-    """Turn a (valid) scene graph into house geometry; the same graph and seed give the same layout."""
+def plan_layout(graph: SceneGraph, *, seed: int = 0, reserve: Reserve | None = None) -> HouseLayout:
+    """Turn a (valid) scene graph into house geometry; the same graph, seed and reserve give the same layout.
+
+    `reserve` (optional) names what a task will put on or in a support or receptacle
+    (`{"tupperware_1": [("apple_pie_1", "in")]}`): those are sized as if the reserved
+    objects were already packed there too, as free space (nothing is placed), and the
+    report says what was stretched for them. Without it the layout is the graph's alone.
+    """
     rng = random.Random(seed)
     report: list[str] = []
-    sizer = _Sizer(graph, report)
+    sizer = _Sizer(graph, report, reserve)
     nodes = sizer.nodes
     furniture_names = [f.name for f in graph.furnitures if f.name in nodes]
     sizer.run(furniture_names)
@@ -744,5 +833,5 @@ def spawn_point(layout: HouseLayout, graph: SceneGraph, actor_name: str) -> tupl
     return points[actor_name]
 
 
-__all__ = ["UNASSIGNED_ROOM", "body_parts", "door_box", "plan_layout", "solid_boxes", "spawn_point",
+__all__ = ["UNASSIGNED_ROOM", "Reserve", "body_parts", "door_box", "plan_layout", "solid_boxes", "spawn_point",
            "spawn_points"]

@@ -28,7 +28,7 @@ from scenes.graph import SceneGraph
 from skills.base import ExecutionContext
 from skills.check import observe
 from skills.executor import ActionRecord, execute_plan
-from skills.house import open_house
+from skills.house import open_house, reserve_from_goal
 from tgpo_embodied.behavior.actions import export_plan
 from tgpo_embodied.policy import PolicyError, PolicyRequest, SubgoalPolicy
 from tgpo_embodied.task import Task, write_json_atomic
@@ -123,7 +123,7 @@ def run_episode(task: Task, policy: SubgoalPolicy, *, verifier: Verifier, failur
     report = EpisodeReport(task.id, task.category, task.instruction, policy.name, policy.is_oracle,
                            failure_prob=failure_prob, seed=seed, unsupported=list(task.unsupported))
     rng = random.Random(seed)
-    with open_house(task.scene, settle_s=settle_s, seed=seed) as ctx:
+    with open_house(task.scene, settle_s=settle_s, seed=seed, reserve=reserve_from_goal(task.goal, task.scene)) as ctx:
         state = observe(ctx)
         graph = _observed_graph(ctx)
         if recorder is not None:

@@ -312,3 +312,76 @@ def test_plan_targets_are_packed_within_the_arms_reach(tgpo_demo_dir: Path):
     lay = plan_layout(load_scene(tgpo_demo_dir / "scenes" / "scene_graph_3.json"))
     front, back = _cavity_front(lay, "kitchen_cabinet_30")
     assert abs(lay.objects["eggs_25"].body.y - front) <= abs(front - back) / 2
+
+
+def _reserve_graph() -> SceneGraph:
+    return SceneGraph(
+        rooms=[Entity("study_1")],
+        furnitures=[Entity("shelf_2", "shelf"), Entity("table_3", "table")],
+        objects=[Entity("box_4", "box", {"is_receptacle": True}), Entity("book_5", "book"), Entity("book_6", "book"),
+                 Entity("board_game_7", "board_game")] + [Entity(f"laptop_{i}", "laptop") for i in (8, 9, 10)],
+        agents=[Actor("agent_0", "study_1")],
+        links=[Link("study_1", "shelf_2", "in"), Link("study_1", "table_3", "in"), Link("shelf_2", "box_4", "on"),
+               Link("shelf_2", "book_5", "on"), Link("shelf_2", "book_6", "on"), Link("table_3", "board_game_7", "on")]
+        + [Link("table_3", f"laptop_{i}", "on") for i in (8, 9, 10)],
+    )
+
+
+def _free_spots_for(area: Box, taken: list[Box], sizes: list[tuple[float, float]]) -> bool:
+    """Greedy: every (w, d) footprint (either way round) finds a spot in `area` clear of `taken` and of the others."""
+    rects = [(b.x - b.hx, b.y - b.hy, b.x + b.hx, b.y + b.hy) for b in taken]
+    x0, y0, x1, y1 = area.x - area.hx, area.y - area.hy, area.x + area.hx, area.y + area.hy
+    for w, d in sorted(sizes, key=lambda s: -s[0] * s[1]):
+        found = None
+        for fw, fd in ((w, d), (d, w)):
+            for y in np.arange(y0, y1 - fd + 1e-9, 0.01):
+                for x in np.arange(x0, x1 - fw + 1e-9, 0.01):
+                    r = (x, y, x + fw, y + fd)
+                    if all(r[2] <= a[0] + TOL or r[0] >= a[2] - TOL or r[3] <= a[1] + TOL or r[1] >= a[3] - TOL
+                           for a in rects):
+                        found = r
+                        break
+                if found:
+                    break
+            if found:
+                break
+        if found is None:
+            return False
+        rects.append(found)
+    return True
+
+
+def test_a_reserve_stretches_supports_and_cavities_for_what_the_goal_puts_there():
+    g = _reserve_graph()
+    assert plan_layout(g) == plan_layout(g, reserve={})            # no reserve: the graph's layout, unchanged
+    plain = plan_layout(g)
+    reserve = {"box_4": [("board_game_7", "in")], "shelf_2": [(f"laptop_{i}", "on") for i in (8, 9, 10)]}
+    lay = plan_layout(g, reserve=reserve)
+    bw, bd, _ = lookup("board_game", "object").spec.size
+    lw, ld, _ = lookup("laptop", "object").spec.size
+    # the empty box could not take the board game; now its cavity can, with room to spare for the place skill
+    assert not _free_spots_for(plain.objects["box_4"].cavity, [], [(bw, bd)])
+    cav = lay.objects["box_4"].cavity
+    assert _free_spots_for(cav, [], [(bw + 0.05, bd + 0.05)])
+    assert cav.top - cav.bottom > lookup("board_game", "object").spec.size[2]
+    # the shelf's top holds its own children and, beside them, three laptops
+    top = lay.furniture["shelf_2"].body
+    on_top = [o.body for o in lay.objects.values() if o.parent == "shelf_2"]
+    assert {o.name for o in lay.objects.values() if o.parent == "shelf_2"} == {"box_4", "book_5", "book_6"}
+    assert not _free_spots_for(plain.furniture["shelf_2"].body,
+                               [o.body for o in plain.objects.values() if o.parent == "shelf_2"], [(lw, ld)] * 3)
+    assert _free_spots_for(top, on_top, [(lw + 0.05, ld + 0.05)] * 3)
+    # reserved objects stay where the graph puts them; nothing overlaps
+    assert {n: o.parent for n, o in lay.objects.items()} == {n: o.parent for n, o in plain.objects.items()}
+    parts = solid_boxes(lay)
+    for i, (oa, a) in enumerate(parts):
+        for ob, b in parts[i + 1:]:
+            assert oa == ob or abs(a.x - b.x) >= a.hx + b.hx - TOL or abs(a.y - b.y) >= a.hy + b.hy - TOL \
+                or abs(a.z - b.z) >= a.hz + b.hz - TOL, (oa, ob)
+    text = "\n".join(lay.report)
+    assert "stretched box_4 (box)" in text and "room reserved in it for board_game_7" in text
+    assert "stretched shelf_2 (shelf)" in text and "room reserved on it for laptop_8, laptop_9, laptop_10" in text
+    # the reserve is reported, not silently dropped, where it cannot apply
+    odd = plan_layout(g, reserve={"study_1": [("book_5", "on")], "shelf_2": [("book_5", "on")]})
+    assert any("study_1 is not placed" in line for line in odd.report)
+    assert odd == plan_layout(g, reserve={"study_1": [("book_5", "on")]})   # already there: nothing changes

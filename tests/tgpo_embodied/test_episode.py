@@ -10,6 +10,7 @@ import pytest
 from planner.goals import GoalSpec
 from planner.verifier import Verifier
 from scenes.reader import load_scene
+from skills.house import reserve_from_goal
 from tgpo_embodied.episode import run_episode, write_report
 from tgpo_embodied.policy import PolicyRequest
 from tgpo_embodied.reference_policy import ReferencePolicy
@@ -150,3 +151,27 @@ def test_tgpo_episode_cli_rejects_bad_input(tmp_path, capsys):
     assert main(["episode", "--task", str(bad)]) == 2
     assert "bad.jsonl:1" in capsys.readouterr().err
     assert main(["episode", "--failure-prob", "1.5"]) == 2
+
+
+def test_the_goal_reserves_room_where_it_puts_things(verifier, monkeypatch):
+    """run_episode lays the house out with `reserve_from_goal(task.goal)`: room where the goal puts things."""
+    scene = load_scene(EXAMPLES / "coffee_scene.json")
+    goal = GoalSpec.from_json(["(item_in_receptacle milk_carton_14 nightstand_11)",
+                               {"any-of": ["(next_to mug_12 book_16 nightstand_11)",
+                                           "(item_on_surface mug_12 coffee_table_9)"]}])
+    assert reserve_from_goal(goal, scene) == {"nightstand_11": [("milk_carton_14", "in"), ("mug_12", "in")],
+                                              "coffee_table_9": [("mug_12", "on")]}
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_open_house(graph, **kwargs):
+        seen.update(kwargs)
+        raise Stop
+
+    monkeypatch.setattr("tgpo_embodied.episode.open_house", fake_open_house)
+    task = Task("milk_to_nightstand", "example", "Put the milk carton in the nightstand.", scene, goal)
+    with pytest.raises(Stop):
+        run_episode(task, ReferencePolicy(verifier), verifier=verifier, settle_s=0.2)
+    assert seen["reserve"] == reserve_from_goal(goal, scene)
