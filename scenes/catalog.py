@@ -125,6 +125,12 @@ FURNITURE: dict[str, TypeSpec] = {
     "rug": _free(2.0, 1.4, 0.02), "carpet": _free(2.0, 1.4, 0.02), "runner_rug": _free(2.0, 0.8, 0.02),
     "door": _wall(0.9, 0.05, 2.0), "vase": _free(0.3, 0.3, 0.6, shape="cylinder"),
     "potted_plant": _free(0.4, 0.4, 0.8, shape="cylinder"),
+    # added for the procedural households (scenes.vocabulary)
+    "sideboard": _wall(1.6, 0.5, 0.85, door=True), "toy_chest": _wall(0.9, 0.5, 0.55, door=True),
+    "utility_cabinet": _wall(0.8, 0.5, 1.8, door=True), "pantry_shelf": _wall(1.0, 0.4, 1.8, interior=True),
+    "workbench": _wall(1.6, 0.7, 0.9), "tool_rack": _wall(1.2, 0.3, 1.5), "ironing_board": _free(1.2, 0.35, 0.9),
+    "water_heater": _wall(0.6, 0.6, 1.5, shape="cylinder"), "space_heater": _free(0.4, 0.25, 0.6),
+    "water_dispenser": _wall(0.35, 0.35, 1.1), "exercise_bike": _free(0.6, 1.2, 1.1),
 }
 
 #: Objects, resting on or in furniture or other objects (never articulated).
@@ -187,7 +193,8 @@ OBJECTS: dict[str, TypeSpec] = {
     "gloves": _obj(0.2, 0.12, 0.04), "tie": _obj(0.1, 0.3, 0.02), "shoes": _obj(0.3, 0.3, 0.12),
     "shoe": _obj(0.12, 0.3, 0.12), "sneaker": _obj(0.12, 0.3, 0.12), "slippers": _obj(0.25, 0.28, 0.08),
     "hanger": _obj(0.42, 0.03, 0.2), "umbrella": _obj(0.08, 0.08, 0.9, cyl=True),
-    "backpack": _obj(0.32, 0.2, 0.45, interior=True), "bag": _obj(0.35, 0.2, 0.3, interior=True), "handbag": _obj(0.3, 0.12, 0.22),
+    "backpack": _obj(0.32, 0.2, 0.45, interior=True), "bag": _obj(0.35, 0.2, 0.3, interior=True),
+    "handbag": _obj(0.3, 0.12, 0.22),
     "suitcase": _obj(0.45, 0.25, 0.65), "keys": _obj(0.08, 0.05, 0.02), "key": _obj(0.06, 0.03, 0.01),
     "glasses": _obj(0.15, 0.06, 0.04), "sunglasses": _obj(0.15, 0.06, 0.04), "jewelry_box": _obj(0.2, 0.14, 0.08),
     "laundry_basket": _obj(0.5, 0.35, 0.4, interior=True), "hamper": _obj(0.45, 0.35, 0.55, interior=True),
@@ -201,9 +208,14 @@ OBJECTS: dict[str, TypeSpec] = {
     "bath_mat": _obj(0.6, 0.4, 0.01), "water_bottle": _obj(0.07, 0.07, 0.24, cyl=True),
     # bigger things people put anywhere
     "bicycle": _obj(1.7, 0.5, 1.0), "car": _obj(4.2, 1.8, 1.45), "stuffed_animal": _obj(0.25, 0.2, 0.3),
-    "teddy_bear": _obj(0.25, 0.2, 0.3), "toolbox": _obj(0.45, 0.22, 0.22, interior=True), "first_aid_kit": _obj(0.25, 0.1, 0.18),
+    "teddy_bear": _obj(0.25, 0.2, 0.3), "toolbox": _obj(0.45, 0.22, 0.22, interior=True),
+    "first_aid_kit": _obj(0.25, 0.1, 0.18),
     "flashlight": _obj(0.05, 0.2, 0.05), "lantern": _obj(0.15, 0.15, 0.3, cyl=True),
     "microwave": _obj(0.5, 0.4, 0.3),
+    # added for the procedural households (scenes.vocabulary)
+    "vacuum_cleaner": _obj(0.3, 0.3, 0.35), "orange": _obj(0.08, 0.08, 0.08, cyl=True),
+    "saucepan": _obj(0.2, 0.2, 0.1, cyl=True), "coffee_machine": _obj(0.25, 0.22, 0.35),
+    "cleaning_cloth": _obj(0.25, 0.25, 0.01), "scrub_brush": _obj(0.15, 0.07, 0.05),
 }
 
 #: Defaults by kind for a type the catalog does not know.
