@@ -20,8 +20,13 @@ place_on_surface, on a free spot within NEXT_TO_M of the reference, and records 
 relation in `World.next_to` (the extractor keeps it while it is physically true).
 A place whose free spots all lie beyond the arm's reach from where the base stopped (the
 far side of a large table, the wrong end of a sofa) drives the base, collision-checked
-on the occupancy grid, to within reach of one and tries again; an object skewed in the
-hand may be turned to stand squared to the surface's edges, which can free a spot.
+on the occupancy grid, to within reach of one and tries again (then one spot at a time,
+spread over the surface, and the base edges a few centimetres closer than the grid's
+inflation, every pose collision-checked); an object skewed in the
+hand may be turned to stand squared to the surface's edges, which can free a spot. A pick
+whose lift fails at the edge of the arm's reach puts the object back and retries from
+closer. Placing into (or picking from) a cavity the arm cannot reach drives the base the
+same way into the band straight in front of the opening (`_front_band`), then reaches in.
 """
 
 from __future__ import annotations
@@ -71,9 +76,23 @@ CONTACT_M = 0.005
 CAVITY_SIDE_M = 0.03
 #: A place with no free spot in the arm's reach moves the base to within these distances of a
 #: free spot (tried in turn), so the spot lies about 0.6-0.8 m from the shoulder.
-APPROACH_STOPS = (0.6, 0.75)
+APPROACH_STOPS = (0.6, 0.75, 0.9)
 #: How many free spots (nearest the robot first) are goals of that move.
 ARM_SPOTS_GOAL = 40
+#: When that fails, the base approaches single spots at least SPREAD_M apart, at most SPREAD_TRIES of them.
+SPREAD_M = 0.25
+SPREAD_TRIES = 4
+#: After such a move the base edges toward the spot it faces in NUDGE_STEP_M steps, at most NUDGE_MAX_M, while
+#: every pose is collision-free, and stops NUDGE_KEEP_M short of the spot (the arm needs room to bend).
+NUDGE_STEP_M = 0.02
+NUDGE_MAX_M = 0.1
+NUDGE_KEEP_M = 0.45
+#: Placing into (or picking from) a cavity the arm cannot reach drives the base into the band in front of the
+#: opening (`_front_band`), out to these depths off the front face (tried in turn), within FRONT_REACH_M of a spot.
+FRONT_BANDS = (0.65, 0.85)
+FRONT_REACH_M = 1.0
+#: How far beyond the cavity's width to either side that band reaches.
+FRONT_SIDE_M = 0.1
 
 Skill = Callable[..., SkillResult]
 
@@ -170,8 +189,10 @@ def _ready_to_pick(ctx: ExecutionContext, obj: str, support: str) -> SkillResult
 def pick_from_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str) -> SkillResult:
     """Reach the top of `obj`, grasp it and lift it clear of `surface`.
 
-    When the arm cannot reach it from where the base stopped, the base moves closer
-    (collision-checked, as for placing) and tries again; the agent stays "at" `obj`.
+    When the arm cannot reach it from where the base stopped, or reaches it only at the
+    edge of its reach, where the lift then fails (the object is released where it stood,
+    unmoved), the base moves closer (collision-checked, as for placing) and the whole
+    reach-grasp-lift is tried again; the agent stays "at" `obj`.
     """
     robot = ctx.robot
     fail = _ready_to_pick(ctx, obj, surface)
@@ -179,25 +200,47 @@ def pick_from_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str)
         return fail
     lo, hi = _aabb(ctx, obj)
     top = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.01)
-    if not robot.reach(top):
-        last = robot.last_reason
-        # from a closer base pose, as placing does: the navigation stop is chosen for the support, not the object
+    why = _reach_grasp_lift(ctx, obj, top)
+    if why is not None:
+        # from a closer base pose, as placing does: the navigation stop is chosen for the support, not the
+        # object, and a grasp at the edge of the arm's reach may leave no room for the lift
         for stop in APPROACH_STOPS:
-            if _approach_spots(ctx, surface, [top[:2]], stop) and robot.reach(top):
+            if not _approach_spots(ctx, surface, [top[:2]], stop):
+                why = why if why[0] != "reach" else ("reach", robot.last_reason or why[1])
+                continue
+            again = _reach_grasp_lift(ctx, obj, top)
+            if again is None:
                 break
-            last = robot.last_reason or last
+            why = again
         else:
-            return SkillResult(False, f"{obj} is out of reach of the arm: {last}")
+            kind, reason = why
+            if kind == "reach":
+                return SkillResult(False, f"{obj} is out of reach of the arm: {reason}")
+            return SkillResult(False, f"cannot {kind} {obj}: {reason}")
+    return SkillResult(True, "")
+
+
+def _reach_grasp_lift(ctx: ExecutionContext, obj: str, top: tuple[float, float, float]) -> tuple[str, str] | None:
+    """From the base's pose: reach `top` (the top of `obj`), grasp, lift; None on success, else (step, reason).
+
+    A failed grasp or lift leaves the hand empty and the arm stowed, `obj` where it was
+    (the lift that failed left the arm, and so the object, unmoved).
+    """
+    robot = ctx.robot
+    if not robot.reach(top):
+        return "reach", robot.last_reason
     err = robot.grasp(obj)
     if err is not None:
         robot.stow()
-        return SkillResult(False, f"cannot grasp {obj}: {err}")
+        return "grasp", err
     # a high shelf at the edge of the arm's reach: a shorter lift still clears the surface
     if not any(robot.reach((top[0], top[1], top[2] + lift)) for lift in (LIFT_M, LIFT_M / 2, LIFT_M / 4)):
+        reason = robot.last_reason
         robot.release()
+        _settle(ctx, ctx.world.bodies[obj])
         robot.stow()
-        return SkillResult(False, f"cannot lift {obj}: {robot.last_reason}")
-    return SkillResult(True, "")
+        return "lift", reason
+    return None
 
 
 def free_spots(ctx: ExecutionContext, obj: str, surface: str,
@@ -399,7 +442,25 @@ def _place(ctx: ExecutionContext, obj: str, surface: str, near: str | None = Non
             return res
         last = ctx.robot.last_reason
         spots = _all_yaw_spots(ctx, obj, surface, near)     # nearest the new base pose first
+    # A* ends at the first goal cell it meets, which may face the spots at an angle the hand cannot take
+    # (the held object's yaw is fixed by the grasp): one spot at a time, spread over the surface
+    for spot in _spread(spots, SPREAD_M)[:SPREAD_TRIES]:
+        if not _approach_spots(ctx, surface, [spot], APPROACH_STOPS[1]):
+            continue
+        res = _place_from_here(ctx, obj, surface, near)
+        if res is not None:
+            return res
+        last = ctx.robot.last_reason
     return SkillResult(False, f"no free spot {where} within reach of the arm ({len(spots)} free): {last}")
+
+
+def _spread(spots: list[tuple[float, float]], apart: float) -> list[tuple[float, float]]:
+    """Spots in their order, each at least `apart` from those kept before it."""
+    out: list[tuple[float, float]] = []
+    for s in spots:
+        if all(math.dist(s, t) >= apart for t in out):
+            out.append(s)
+    return out
 
 
 def _all_yaw_spots(ctx: ExecutionContext, obj: str, surface: str, near: str | None) -> list[tuple[float, float]]:
@@ -457,14 +518,16 @@ def _place_from_here(ctx: ExecutionContext, obj: str, surface: str, near: str | 
     return None
 
 
-def _approach_spots(ctx: ExecutionContext, surface: str, spots: list[tuple[float, float]], stop: float) -> bool:
+def _approach_spots(ctx: ExecutionContext, surface: str, spots: list[tuple[float, float]], stop: float,
+                    keep: np.ndarray | None = None) -> bool:
     """Drive the base (collision-checked, A* on the occupancy grid) to within `stop` of one of `spots`, facing it.
 
     The arm takes its driving pose first (a held object lifted over the base when it would
     stick out, the grid inflated to cover it, as `navigation.navigate` does). The goal cells
-    are in `surface`'s room and within MANIP_RANGE of it. False, with the reason in
-    `robot.last_reason`, when no such pose is reachable or a step is blocked (the base then
-    stays where it got to, every pose it took collision-free).
+    are in `surface`'s room and within MANIP_RANGE of it, and, with `keep` (a function of
+    the grid giving a mask of its shape), among the cells it keeps. False, with the reason
+    in `robot.last_reason`, when no such pose is reachable or a step is blocked (the base
+    then stays where it got to, every pose it took collision-free).
     """
     robot, world = ctx.robot, ctx.world
     radius = navigation._carrying_radius(robot, navigation.ROBOT_RADIUS)
@@ -476,10 +539,13 @@ def _approach_spots(ctx: ExecutionContext, surface: str, spots: list[tuple[float
     box = navigation._aabb_box(*_aabb(ctx, surface))
     gx, gy = grid.centres()
     avoid = navigation.footprint_distance(box, gx, gy) > MANIP_RANGE
+    if keep is not None:
+        avoid |= ~keep(grid)
     x0, y0, _ = robot.pose()
     path = navigation.plan_path(grid, (x0, y0), spots[:ARM_SPOTS_GOAL], stop, region, avoid)
     if path is None:
-        robot.last_reason = f"no base pose within {stop:.2f} m of a free spot on {surface} is reachable"
+        where = "in front of the opening of" if keep is not None else "on"
+        robot.last_reason = f"no base pose within {stop:.2f} m of a free spot {where} {surface} is reachable"
         return False
     cx, cy = x0, y0
     for wx, wy in path:
@@ -489,9 +555,41 @@ def _approach_spots(ctx: ExecutionContext, surface: str, spots: list[tuple[float
             return False
         cx, cy = wx, wy
     fx, fy = min(spots[:ARM_SPOTS_GOAL], key=lambda s: math.hypot(s[0] - cx, s[1] - cy))
-    robot.set_base(cx, cy, math.atan2(fy - cy, fx - cx))     # turning in place; keep the heading if blocked
+    heading = math.atan2(fy - cy, fx - cx)
+    robot.set_base(cx, cy, heading)     # turning in place; keep the heading if blocked
+    # the grid's inflation keeps a few centimetres more than the base needs: edge closer, collision-checked
+    for _ in range(round(NUDGE_MAX_M / NUDGE_STEP_M)):
+        nx, ny = cx + NUDGE_STEP_M * math.cos(heading), cy + NUDGE_STEP_M * math.sin(heading)
+        if math.hypot(fx - nx, fy - ny) < NUDGE_KEEP_M or not robot.set_base(nx, ny, heading):
+            break
+        cx, cy = nx, ny
     robot.last_reason = ""
     return True
+
+
+def _front_band(ctx: ExecutionContext, r: str, far: float) -> Callable[[navigation.OccupancyGrid], np.ndarray] | None:
+    """For a piece with an open front: a mask maker for the grid cells straight in front of the opening.
+
+    The band runs from FRONT_NEAR to `far` off the front face, across the cavity's width
+    plus FRONT_SIDE_M a side (`_approach_spots`' `keep`): from there the hand goes in
+    through the opening, not through a side panel. None for an open-topped container.
+    """
+    facing = _facing(ctx, r)
+    plan = ctx.world.layout.furniture.get(r)
+    cav = _cavity_now(ctx, r)
+    if facing is None or plan is None or cav is None:
+        return None
+    fx, fy = facing
+    b = plan.body
+    face = (b.x + fx * b.hy, b.y + fy * b.hy)      # the opening is in the body's local +-y face
+
+    def keep(grid: navigation.OccupancyGrid) -> np.ndarray:
+        gx, gy = grid.centres()
+        depth = (gx - face[0]) * fx + (gy - face[1]) * fy
+        lateral = (gx - cav.x) * -fy + (gy - cav.y) * fx
+        return (depth >= navigation.FRONT_NEAR) & (depth <= far) & (np.abs(lateral) <= cav.hx + FRONT_SIDE_M)
+
+    return keep
 
 
 def _release_and_settle(ctx: ExecutionContext, obj: str, surface: str) -> SkillResult:
@@ -672,7 +770,16 @@ def pick_from_receptacle(ctx: ExecutionContext, agent: str, obj: str, r: str) ->
     top = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.01)
     start = robot.pose()
     if not _reach_in(ctx, r, top):
-        return SkillResult(False, f"{obj} is out of reach of the arm in {r}: {robot.last_reason}")
+        last = robot.last_reason
+        # as placing inside does: into the band in front of the opening, within reach of the object
+        for keep, stop in _cavity_approaches(ctx, r):
+            if _approach_spots(ctx, r, [top[:2]], stop, keep):
+                start = robot.pose()
+                if _reach_in(ctx, r, top):
+                    break
+            last = f"{last}; {robot.last_reason}"
+        else:
+            return SkillResult(False, f"{obj} is out of reach of the arm in {r}: {last}")
     err = robot.grasp(obj)
     if err is not None:
         robot.stow()
@@ -743,9 +850,58 @@ def _heat_if_on(ctx: ExecutionContext, obj: str, support: str) -> None:
 
 
 def _place_inside(ctx: ExecutionContext, obj: str, r: str, near: str | None = None) -> SkillResult:
-    """Lower the held `obj` onto a free spot of `r`'s cavity floor, release, withdraw, verify containment."""
-    robot, world = ctx.robot, ctx.world
+    """Lower the held `obj` onto a free spot of `r`'s cavity floor, release, withdraw, verify containment.
+
+    First from where the base stands (or a pose just in front of the opening, `_reach_in`).
+    When free spots exist but the arm reaches none (the robot stopped far off, beside the
+    carcass or behind an open door), the base drives, collision-checked on the occupancy
+    grid, into the band in front of the opening within reach of a spot (`_front_band`), as
+    placing on a surface does (`_approach_spots`), and tries again.
+    """
     where = f"next to {near} in {r}" if near is not None else f"in {r}"
+    res = _place_inside_from_here(ctx, obj, r, near, where)
+    if isinstance(res, SkillResult):
+        return res
+    cav = _cavity_now(ctx, r)
+    assert cav is not None
+    spots: dict[tuple[float, float], None] = dict.fromkeys(cavity_free_spots(ctx, obj, r, near=near))
+    for k in (0, 1):
+        spots.update(dict.fromkeys(cavity_free_spots(ctx, obj, r, _upright_half(ctx, obj, cav.yaw + k * math.pi / 2),
+                                                     near)))
+    if not spots:
+        return SkillResult(False, res)
+    ordered = sorted(spots, key=lambda s: math.hypot(s[0] - ctx.robot.pose()[0], s[1] - ctx.robot.pose()[1]))
+    last = res
+    for keep, stop in _cavity_approaches(ctx, r):
+        if not _approach_spots(ctx, r, ordered, stop, keep):
+            last = f"{res}; {ctx.robot.last_reason}"
+            continue
+        again = _place_inside_from_here(ctx, obj, r, near, where)
+        if isinstance(again, SkillResult):
+            return again
+        last = again
+    return SkillResult(False, last)
+
+
+def _cavity_approaches(ctx: ExecutionContext, r: str) -> list[tuple[Callable[..., np.ndarray] | None, float]]:
+    """The (`keep`, stop distance) pairs `_approach_spots` tries for reaching into `r`, in turn.
+
+    A piece with an open front: the bands in front of the opening (FRONT_BANDS) within
+    FRONT_REACH_M of a spot; an open-topped container: anywhere within APPROACH_STOPS.
+    """
+    bands = [(_front_band(ctx, r, far), FRONT_REACH_M) for far in FRONT_BANDS]
+    if all(keep is not None for keep, _ in bands):
+        return bands
+    return [(None, stop) for stop in APPROACH_STOPS]
+
+
+def _place_inside_from_here(ctx: ExecutionContext, obj: str, r: str, near: str | None,
+                            where: str) -> SkillResult | str:
+    """`_place_inside` from the base's pose (or one in front of the opening): the result once released, else why not.
+
+    A str means no free spot was reached (the base is back where it was, the arm stowed).
+    """
+    robot, world = ctx.robot, ctx.world
     cav = _cavity_now(ctx, r)
     assert cav is not None
     floor = cav.z - cav.hz
@@ -757,7 +913,7 @@ def _place_inside(ctx: ExecutionContext, obj: str, r: str, near: str | None = No
         upright_failure = f" (upright: {robot.last_reason})" if upright is False else ""
         spots = cavity_free_spots(ctx, obj, r, near=near)
         if not spots:
-            return SkillResult(False, f"no free spot {where} for {obj} as it hangs{upright_failure}")
+            return f"no free spot {where} for {obj} as it hangs{upright_failure}"
         lo, hi = _aabb(ctx, obj)
         ee = robot.ee_position()
         off_x, off_y = ee[0] - (lo[0] + hi[0]) / 2, ee[1] - (lo[1] + hi[1]) / 2
@@ -770,7 +926,7 @@ def _place_inside(ctx: ExecutionContext, obj: str, r: str, near: str | None = No
         else:
             robot.stow()
             _line_clear_move(ctx, *start)
-            return SkillResult(False, f"no free spot {where} within reach of the arm ({len(spots)} free): {last}")
+            return f"no free spot {where} within reach of the arm ({len(spots)} free): {last}"
     robot.release()
     body = world.bodies[obj]
     p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_WAKE_UP, physicsClientId=world.client)

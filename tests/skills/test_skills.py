@@ -484,3 +484,58 @@ def test_injected_failure_stops_at_the_first_action(ctx: ExecutionContext) -> No
     assert report.records[0].reason == "injected failure" and not report.records[0].ok
     assert ctx.robot.pose() == pose and ctx.agent.location == "bedroom_3"
     assert math.isfinite(report.records[0].wall_s)
+
+
+# ---------------------------------------------------------------------- approaching within the arm's reach
+def test_pick_whose_lift_fails_at_the_edge_of_reach_moves_the_base_closer_and_retries(
+        ctx: ExecutionContext, monkeypatch: pytest.MonkeyPatch) -> None:
+    import skills.robot as robot_mod
+
+    world = ctx.world
+    go(ctx, "mug_12")
+    lo, hi = world_aabb(world, "mug_12")
+    top = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.01)
+    # the base far back from the counter, facing the mug: its top lies at the edge of the arm's reach
+    assert ctx.robot.set_base(top[0], top[1] + 0.88, -math.pi / 2), ctx.robot.last_reason
+    start = ctx.robot.pose()
+    (d_top,) = shoulder_distances(ctx, [top[:2]], top[2])
+    (d_lift,) = shoulder_distances(ctx, [top[:2]], top[2] + 0.03)
+    assert d_lift > d_top + 0.008
+    # an arm whose reach ends just past the grasp point: every lift from here is out of reach
+    monkeypatch.setattr(robot_mod, "MAX_REACH", d_top + 0.004)
+    n = constraints(world)
+    checked(ctx, "(pick_from_surface agent_0 mug_12 kitchen_counter_4)")
+    assert ctx.robot.held == "mug_12" and constraints(world) == n + 1
+    assert math.dist(ctx.robot.pose()[:2], top[:2]) < math.dist(start[:2], top[:2]) - 0.1
+    assert ctx.robot.collision() is None
+    assert world_aabb(world, "mug_12")[0][2] > world.layout.furniture["kitchen_counter_4"].support_z + 0.02
+    assert not in_contact(ctx, "mug_12", "kitchen_counter_4")
+
+
+def test_place_in_receptacle_from_beside_the_fridge_drives_in_front_of_the_opening(ctx: ExecutionContext) -> None:
+    world = ctx.world
+    plan = ["(navigate agent_0 bedroom_3 refrigerator_5)", "(open agent_0 refrigerator_5)",
+            "(navigate agent_0 refrigerator_5 mug_12)", "(pick_from_surface agent_0 mug_12 kitchen_counter_4)",
+            "(navigate agent_0 mug_12 refrigerator_5)"]
+    report = execute_plan(ctx, [GroundAction.parse(s) for s in plan])
+    assert all(r.ok and r.check_ok for r in report.records), report.records
+    # off the fridge's corner, within MANIP_RANGE of it but with every cavity spot beyond the arm's reach, and a
+    # crate (a static box) in the way of every straight or L-shaped move to the front: only A* gets round it
+    cid = world.client
+    crate = p.createMultiBody(0.0, p.createCollisionShape(p.GEOM_BOX, halfExtents=(0.15, 0.4, 0.4),
+                                                          physicsClientId=cid),
+                              -1, (1.2, 6.4, 0.4), physicsClientId=cid)
+    assert ctx.robot.set_base(0.7, 6.0, 0.0), ctx.robot.last_reason
+    assert distance_to(ctx, "refrigerator_5") <= MANIP_RANGE
+    cav = world.layout.furniture["refrigerator_5"].cavity
+    floor = cav.z - cav.hz
+    corners = [(cav.x + sx * cav.hx, cav.y + sy * cav.hy) for sx in (-1, 1) for sy in (-1, 1)]
+    assert min(shoulder_distances(ctx, corners, floor)) > MAX_REACH
+    checked(ctx, "(place_in_receptacle agent_0 mug_12 refrigerator_5)")
+    assert ctx.robot.held is None and constraints(world) == 0
+    assert inside_cavity(ctx, "mug_12", "refrigerator_5")
+    assert ctx.robot.collision() is None
+    assert p.getClosestPoints(ctx.robot.base, crate, 0.0, physicsClientId=cid) == ()
+    x, y, _ = ctx.robot.pose()
+    # it stands in front of the opening (the fridge opens towards -y), not beside the carcass
+    assert cav.x - cav.hx - 0.15 <= x <= cav.x + cav.hx + 0.15 and y < 7.42
