@@ -220,6 +220,19 @@ def pick_from_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str)
     return SkillResult(True, "")
 
 
+def contents(ctx: ExecutionContext, obj: str) -> list[str]:
+    """Everything on or in `obj`, transitively, as the extractor sees it: what a pick carries along."""
+    children: dict[str, list[str]] = {}
+    for link in extract_scene_graph(ctx.world).links:
+        children.setdefault(link.parent, []).append(link.child)
+    out, todo = [], list(children.get(obj, ()))
+    while todo:
+        name = todo.pop()
+        out.append(name)
+        todo.extend(children.get(name, ()))
+    return out
+
+
 def _reach_grasp_lift(ctx: ExecutionContext, obj: str, top: tuple[float, float, float]) -> tuple[str, str] | None:
     """From the base's pose: reach `top` (the top of `obj`), grasp, lift; None on success, else (step, reason).
 
@@ -233,6 +246,7 @@ def _reach_grasp_lift(ctx: ExecutionContext, obj: str, top: tuple[float, float, 
     if err is not None:
         robot.stow()
         return "grasp", err
+    robot.carry_along(contents(ctx, obj))
     # a high shelf at the edge of the arm's reach: a shorter lift still clears the surface
     if not any(robot.reach((top[0], top[1], top[2] + lift)) for lift in (LIFT_M, LIFT_M / 2, LIFT_M / 4)):
         reason = robot.last_reason
@@ -265,7 +279,8 @@ def free_spots(ctx: ExecutionContext, obj: str, surface: str,
         if name in (obj, surface) or name not in world.bodies:
             continue
         a, b = _aabb(ctx, name)
-        if b[2] >= top - 0.02 and a[2] <= top + 0.5:     # stands on (or just above) that top
+        # stands on (or just above) that top; what lies under it (the surface's own support) is not in the way
+        if a[2] >= top - 0.03 and a[2] <= top + 0.5:
             others.append((a, b))
     xs = np.arange(slo[0] + hx, shi[0] - hx + 1e-9, SPOT_STEP_M)
     ys = np.arange(slo[1] + hy, shi[1] - hy + 1e-9, SPOT_STEP_M)
@@ -785,6 +800,7 @@ def pick_from_receptacle(ctx: ExecutionContext, agent: str, obj: str, r: str) ->
         robot.stow()
         _line_clear_move(ctx, *start)
         return SkillResult(False, f"cannot grasp {obj}: {err}")
+    robot.carry_along(contents(ctx, obj))
     cav = _cavity_now(ctx, r)
     assert cav is not None
     # under a top panel the lift only clears the floor; an open-topped container is lifted out

@@ -149,6 +149,7 @@ class Robot:
         self.held: str | None = None
         self._constraint: int | None = None
         self._grasp_offset: tuple[Vec3, Quat] | None = None   # object pose in the EE frame
+        self._riders: dict[int, tuple[Vec3, Quat]] = {}     # what is on/in the held object: pose in its frame
         self.last_reason: str = ""
         self._pending: set[int] = set()    # released bodies whose collisions with the robot are still off
 
@@ -458,10 +459,40 @@ class Robot:
         self.held = object_name
         return None
 
+    def carry_along(self, names: Iterable[str]) -> None:
+        """Make what is on or in the held object travel with it (a tray's cups, a container's contents).
+
+        Their poses relative to the held object are fixed now and restored whenever the
+        hand moves it; they collide with nothing of the robot meanwhile, and are left free
+        (to settle with it) on release.
+        """
+        if self.held is None:
+            return
+        cid = self.client
+        held_pos, held_orn = p.getBasePositionAndOrientation(self.world.bodies[self.held], physicsClientId=cid)
+        inv_pos, inv_orn = p.invertTransform(held_pos, held_orn)
+        for name in names:
+            body = self.world.bodies.get(name)
+            if body is None or name == self.held:
+                continue
+            pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+            rel = p.multiplyTransforms(inv_pos, inv_orn, pos, orn)
+            self._riders[body] = (tuple(rel[0]), tuple(rel[1]))  # type: ignore[assignment]
+            self._set_robot_collisions(body, enabled=False)
+            self._pending.discard(body)
+
+    @property
+    def riders(self) -> list[str]:
+        """Names of the objects carried along with the held one."""
+        return [self.world.names[b] for b in self._riders]
+
     def release(self) -> str | None:
         """Detach the held object (it is then free to fall or rest); None on success, else why not."""
         if self.held is None or self._constraint is None:
             return "holding nothing"
+        for rider in self._riders:
+            self._pending.add(rider)
+        self._riders = {}
         body = self.world.bodies[self.held]
         p.removeConstraint(self._constraint, physicsClientId=self.client)
         # Collisions with the robot come back only once the object is clear of it: re-enabled
@@ -497,6 +528,10 @@ class Robot:
         body = self.world.bodies[self.held]
         p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.client)
         p.resetBaseVelocity(body, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), physicsClientId=self.client)
+        for rider, (rel_pos, rel_orn) in self._riders.items():
+            rpos, rorn = p.multiplyTransforms(pos, orn, rel_pos, rel_orn)
+            p.resetBasePositionAndOrientation(rider, rpos, rorn, physicsClientId=self.client)
+            p.resetBaseVelocity(rider, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), physicsClientId=self.client)
 
 
 def _half_extents(world: World, name: str) -> Vec3:

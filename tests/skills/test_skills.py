@@ -539,3 +539,31 @@ def test_place_in_receptacle_from_beside_the_fridge_drives_in_front_of_the_openi
     x, y, _ = ctx.robot.pose()
     # it stands in front of the opening (the fridge opens towards -y), not beside the carcass
     assert cav.x - cav.hx - 0.15 <= x <= cav.x + cav.hx + 0.15 and y < 7.42
+
+
+# ---------------------------------------------------------------------- carrying a container with its contents
+def test_a_picked_container_carries_its_contents_along() -> None:
+    import json
+    from pathlib import Path
+
+    from scenes.reader import read_scene
+    from skills.house import open_house
+
+    data = json.loads((Path(__file__).resolve().parents[2] / "examples" / "coffee_scene.json").read_text())
+    data["objects"] += [{"name": "fruit_bowl_19", "type": "fruit_bowl", "states": {"is_clean": True}},
+                        {"name": "apple_20", "type": "apple", "states": {"is_clean": True}}]
+    data["links"] += [["kitchen_counter_4", "fruit_bowl_19", "on"], ["fruit_bowl_19", "apple_20", "in"]]
+    plan = ["(navigate agent_0 bedroom_3 fruit_bowl_19)",
+            "(pick_from_surface agent_0 fruit_bowl_19 kitchen_counter_4)",
+            "(navigate agent_0 fruit_bowl_19 coffee_table_9)",
+            "(place_on_surface agent_0 fruit_bowl_19 coffee_table_9)"]
+    with open_house(read_scene(data).graph, settle_s=0.2) as ctx:
+        report = execute_plan(ctx, [GroundAction.parse(s) for s in plan[:2]])
+        assert report.completed, report.records[-1]
+        assert ctx.robot.riders == ["apple_20"]
+        assert ("item_in_receptacle", "apple_20", "fruit_bowl_19") in observe(ctx).atoms
+        report = execute_plan(ctx, [GroundAction.parse(s) for s in plan[2:]])
+        bad = [r for r in report.records if not (r.ok and r.check_ok)]
+        assert not bad, bad
+        assert inside_cavity(ctx, "apple_20", "fruit_bowl_19") and in_contact(ctx, "fruit_bowl_19", "coffee_table_9")
+        assert ctx.robot.riders == [] and ("item_in_receptacle", "apple_20", "fruit_bowl_19") in observe(ctx).atoms
