@@ -19,6 +19,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 from planner.atoms import Literal, SymbolicState
+from planner.construct import parents_index
 from planner.goals import AllOf, AnyOf, Condition
 from planner.policy_output import PolicyOutput, Subgoal
 from planner.state import state_from_scene
@@ -33,6 +34,8 @@ _HELPERS: dict[str, tuple[str, ...]] = {
     "is_heated": ("is_heating_device",),
     "is_light_on": (),
 }
+#: Tools and devices listed as implicitly related objects per subgoal (nearest room first).
+MAX_HELPERS = 3
 #: Alternatives considered per goal condition (an any-of group's members, expanded).
 MAX_ALTERNATIVES = 16
 #: Verifications one answer may cost before the best output so far is returned.
@@ -98,9 +101,34 @@ def _support(state: SymbolicState, obj: str) -> str | None:
 
 
 def _related(lit: Literal, state: SymbolicState) -> tuple[str, ...]:
-    """The tools and devices a literal may need that it does not name (sorted, for stable outputs)."""
+    """The tools and devices a literal may need that it does not name, at most MAX_HELPERS of them.
+
+    Every faucet and cleaning tool of a large house would make the pruned problem big
+    and slow (60 objects and seconds per call in a 200-object scene), so the ones in the
+    room of the literal's object come first, then the rest by name; sorted for stable outputs.
+    """
     flags = _HELPERS.get(lit.atom[0], ()) if lit.positive else ()
-    return tuple(sorted({a[1] for a in state.atoms if a[0] in flags and a[1] not in lit.atom[1:]}))
+    candidates = sorted({a[1] for a in state.atoms if a[0] in flags and a[1] not in lit.atom[1:]})
+    if len(candidates) <= MAX_HELPERS:
+        return tuple(candidates)
+    parents = parents_index(state.atoms)
+    home = _room_of(lit.atom[1], parents, state)
+    ranked = sorted(candidates, key=lambda c: (_room_of(c, parents, state) != home, c))
+    return tuple(sorted(ranked[:MAX_HELPERS]))
+
+
+def _room_of(name: str, parents: dict[str, list[str]], state: SymbolicState) -> str | None:
+    """The room an object is in, following its parents (None when it is not under a room)."""
+    seen: set[str] = set()
+    while name not in seen:
+        if state.objects.get(name) == "room":
+            return name
+        seen.add(name)
+        above = parents.get(name)
+        if not above:
+            return None
+        name = above[0]
+    return None
 
 
 def realisations(conditions: Sequence[Condition]) -> Iterator[list[Literal]]:
