@@ -566,7 +566,7 @@ class FastDownwardSolver:
             status, plan, reason, healthy = self._call(worker, request, limit)
         finally:
             self._release(worker, healthy)
-        return result(status, plan, reason)
+        return result(status, problem.decode(plan), reason)
 
     def close(self) -> None:
         """Stop all workers and remove the working directories; idempotent and thread-safe.

@@ -79,9 +79,9 @@ class UnifiedPlanningSolver:
                         os.chdir(cwd)
             except Exception as exc:
                 return result(SolveStatus.ERROR, reason=f"{self.engine}: {type(exc).__name__}: {exc}")
-            return self._convert(answer, up["Status"], result)
+            return self._convert(answer, up["Status"], result, problem)
 
-    def _convert(self, answer: Any, status_enum: Any, result: Any) -> SolveResult:
+    def _convert(self, answer: Any, status_enum: Any, result: Any, problem: PlanningProblem) -> SolveResult:
         status = answer.status
         # Engines log their whole output; the last lines say why (e.g. an unsupported feature).
         lines = [line.strip() for m in (answer.log_messages or []) for line in m.message.splitlines()
@@ -95,7 +95,7 @@ class UnifiedPlanningSolver:
                 plan = tuple(_ground_action(a) for a in answer.plan.actions)
             except Exception as exc:
                 return result(SolveStatus.ERROR, reason=f"{self.engine}: cannot read the plan: {exc}")
-            return result(SolveStatus.SOLVED, plan)
+            return result(SolveStatus.SOLVED, problem.decode(plan))
         if status in (status_enum.UNSOLVABLE_PROVEN, status_enum.UNSOLVABLE_INCOMPLETELY):
             return result(SolveStatus.UNSOLVABLE, reason=reason)
         if status == status_enum.TIMEOUT:

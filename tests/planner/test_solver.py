@@ -636,3 +636,18 @@ def test_a_forked_child_leaves_the_parents_workers_alone(fd: FastDownwardSolver)
     assert fd.worker_pids() == pids
     assert fd.solve(DOMAIN, PROBLEMS["move_cup"][0], LIMIT_S).solved
     assert call_dirs(fd) == []
+
+
+def test_names_that_are_not_pddl_names_are_planned_and_given_back_unchanged(fd: FastDownwardSolver) -> None:
+    # real data: a Unicode hyphen, mixed case, and a safe-looking name that starts like an encoded one
+    shirt, table, other = "t\u2011shirt_57", "Table_2", "u_x"
+    problem = PlanningProblem.build(
+        {"agent_0": "agent", "kitchen_1": "room", shirt: "item", table: "furniture", other: "item"},
+        {("agent_at", "agent_0", "kitchen_1"), ("handempty", "agent_0"), ("furniture_in_room", table, "kitchen_1"),
+         ("item_on_surface", shirt, table), ("item_on_surface", other, table)},
+        [Literal(("holding", "agent_0", shirt))])
+    assert problem.to_pddl().isascii() and shirt not in problem.to_pddl()
+    expected = [f"(navigate agent_0 kitchen_1 {shirt})", f"(pick_from_surface agent_0 {shirt} {table})"]
+    for solver in (fd, UnifiedPlanningSolver("fast-downward")):
+        result = solver.solve(DOMAIN, problem, LIMIT_S)
+        assert result.solved and [str(a) for a in result.plan] == expected, result.reason
