@@ -20,6 +20,10 @@ interior (catalog `interior` or `in` children): a door exists exactly when there
 something to open *and* an inside for it to close. A `can_be_opened` thing without an
 interior (a toilet lid) gets no door; its `is_open` lives in the world's state store.
 Objects are never articulated: an articulated type used as an object is a plain box.
+
+Floors. BEHAVIOR scenes give each room a furniture `floor` that carries what lies on the
+floor. It is a free-standing slab (`TypeSpec.floor`), `FLOOR_H` high (see there why not
+thinner), that the layout sizes generously around its children.
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ class TypeSpec:
     placement: Placement
     has_door: bool = False
     interior: bool = False
+    floor: bool = False     # a room's floor region (see FLOOR_H): a low free-standing slab, sized generously
 
 
 @dataclass(frozen=True)
@@ -72,6 +77,14 @@ def _free(w: float, d: float, h: float, *, shape: CatalogShape = "box", interior
 def _obj(w: float, d: float, h: float, *, cyl: bool = False, interior: bool = False) -> TypeSpec:
     return TypeSpec("cylinder" if cyl else "box", (w, d, h), "surface", False, interior)
 
+
+#: Height of a `floor` (BEHAVIOR's per-room furniture holding what lies on the floor). A floor
+#: should be a thin slab at ground level, but the Panda on its 0.4 m base cannot reach that:
+#: measured top-down from the base (hand target = object top + 0.01 m, and 0.1 m higher for the
+#: lift), nothing below 0.12 m is reachable, and only from 0.28 m up is a reach from 0.55 m to
+#: 0.95 m of the base centre reliable. So a floor is modelled as a low slab whose top is at the
+#: cavity floor height the skills rely on (scenes.layout.PLINTH_Z): a documented limitation.
+FLOOR_H = 0.30
 
 #: Furniture and devices, standing on the floor.
 FURNITURE: dict[str, TypeSpec] = {
@@ -125,6 +138,7 @@ FURNITURE: dict[str, TypeSpec] = {
     "rug": _free(2.0, 1.4, 0.02), "carpet": _free(2.0, 1.4, 0.02), "runner_rug": _free(2.0, 0.8, 0.02),
     "door": _wall(0.9, 0.05, 2.0), "vase": _free(0.3, 0.3, 0.6, shape="cylinder"),
     "potted_plant": _free(0.4, 0.4, 0.8, shape="cylinder"),
+    "floor": TypeSpec("box", (1.2, 0.8, FLOOR_H), "free", floor=True),
     # added for the procedural households (scenes.vocabulary)
     "sideboard": _wall(1.6, 0.5, 0.85, door=True), "toy_chest": _wall(0.9, 0.5, 0.55, door=True),
     "utility_cabinet": _wall(0.8, 0.5, 1.8, door=True), "pantry_shelf": _wall(1.0, 0.4, 1.8, interior=True),
@@ -285,5 +299,5 @@ def catalog_size() -> int:
     return len(set(FURNITURE) | set(OBJECTS))
 
 
-__all__ = ["DEFAULT_FURNITURE", "DEFAULT_OBJECT", "FURNITURE", "OBJECTS", "Lookup", "TypeSpec",
+__all__ = ["DEFAULT_FURNITURE", "DEFAULT_OBJECT", "FLOOR_H", "FURNITURE", "OBJECTS", "Lookup", "TypeSpec",
            "catalog_size", "lookup"]

@@ -12,7 +12,20 @@ How the house is laid out, and why:
 * **Furniture** stands in bands: wall types along the south and north walls (their backs
   to the wall, fronts to an aisle), free types in rows in between, every row and band
   separated by an aisle at least `AISLE` wide, so a 0.6 m robot base reaches every piece
-  from its front. Yaw is always 0: `w` runs along x, `d` along y.
+  from its front. Yaw is always 0: `w` runs along x, `d` along y. A room with a doored
+  piece widens all its aisles (they are what every band faces) to the door's width plus
+  `DOOR_AISLE`: the open panel stands across the aisle, and a robot base (radius 0.35 m
+  plus margin) must still pass beyond its end (reported); no aisle is below `MIN_AISLE`.
+* **Doors** are at most `MAX_DOOR_W` wide. A doored piece's cavity, the opening behind
+  the door, is at most that wide less its side panels and grows deeper rather than wider
+  (a door only grows past the limit to let in a thing wider than it, reported); a body
+  wider than that (its catalog width, or a top stretched for what stands on it) keeps
+  solid carcass either side of the centred opening. One door per piece keeps `is_open`
+  one joint's angle (scenes/world.py, scenes/extract.py, the open/close skills).
+* **Floors** (`TypeSpec.floor`, BEHAVIOR's per-room `floor` furniture) are free-standing
+  slabs `catalog.FLOOR_H` high (not at ground level: the arm on its base does not reach
+  that low, see there), `FLOOR_SPARE_W` wider and `FLOOR_SPARE_D` deeper than what they
+  carry (reserve included), so there is free floor to put things down on.
 * **Objects** are packed on their support's top (shelf packing with `GAP` between
   things) or on their container's cavity floor. On furniture the packing starts at the
   edges the robot comes from and goes inward (`_edge_layout`), shallowest things first, so
@@ -81,6 +94,13 @@ DOOR_T = 0.02           # door panel thickness
 MAX_FURN_W = 4.0        # furniture grows along x up to this before it grows in depth
 MAX_OBJ_W = 1.0
 MAX_CAVITY_W = 2.0      # a cavity grows wider up to this, then deeper (its door spans the front)
+MAX_DOOR_W = 0.8        # no door is wider: a doored piece's cavity (the opening) is at most this minus its sides
+DOOR_AISLE = 0.9        # in front of a door: a free aisle of the door's width (its swing) plus this (a robot base
+                        # 0.7 m across its inflation, plus a 0.1 m grid cell and the panel's thickness)
+MAX_DOOR_CAVITY_D = 0.7   # a doored cavity grows deeper (its width capped) only to this: the arm reaches no further in
+MIN_AISLE = 0.8         # no aisle between facing pieces is narrower (AISLE is the default, above it)
+FLOOR_SPARE_W = 0.6     # a floor slab is this much wider than its packing (free floor at both ends)
+FLOOR_SPARE_D = 0.5     # and this much deeper (free strips by its two edges)
 SHRINK_RATIO = 2.0      # a child may be this many times its object support's size before it is shrunk
 MIN_SHRINK = 0.25
 STEP = 0.05
@@ -119,11 +139,17 @@ class _Node:
     env_h: float = 0.0             # height of the node with its on-stack
     on_pack: list[tuple[str, float, float]] = field(default_factory=list)   # name, centre offset x, y
     in_pack: list[tuple[str, float, float]] = field(default_factory=list)
+    cavity_cap: float = math.inf   # a doored piece's cavity is at most this wide (its door at most MAX_DOOR_W)
 
     def cavity_dims(self) -> tuple[float, float, float]:
         if self.kind == "furniture":
-            return self.w - 2 * CARCASS_T, self.d - CARCASS_T, self.h - PLINTH_Z - CARCASS_T
+            cw = min(self.w - 2 * CARCASS_T, self.cavity_cap) if self.door else self.w - 2 * CARCASS_T
+            return cw, self.d - CARCASS_T, self.h - PLINTH_Z - CARCASS_T
         return self.w - 2 * CONTAINER_T, self.d - 2 * CONTAINER_T, self.h - CONTAINER_T
+
+    def door_width(self) -> float:
+        """The width of the piece's door (0 without one): its cavity's opening plus the carcass sides."""
+        return self.cavity_dims()[0] + 2 * CARCASS_T if self.door and self.kind == "furniture" else 0.0
 
 
 def _shelf(items: list[tuple[str, float, float]], width: float) -> tuple[list[tuple[str, float, float]], float, float]:
@@ -364,6 +390,16 @@ class _Sizer:
         if node.kind == "furniture":
             can_open = bool(getattr(self.graph.entity(name), "states", {}).get("can_be_opened", False))
             node.door = node.spec.has_door or (node.hollow and can_open)
+        if node.door:
+            # no door wider than MAX_DOOR_W (open, a wider one would stick out over the aisle): the cavity
+            # behind it, the opening, is at most that wide and grows deeper instead; a wider body (its
+            # catalog width, or a top stretched for what is on it) keeps solid carcass beside the opening
+            node.cavity_cap = MAX_DOOR_W - 2 * CARCASS_T
+            widest = max([self.nodes[c].env_w for c in node.inn] + [w for _, w, _, _ in in_res], default=0.0)
+            if widest + 2 * GAP > node.cavity_cap + 1e-9:
+                node.cavity_cap = widest + 2 * GAP
+                self.report.append(f"door of {node.name} ({node.type}) is {node.cavity_cap + 2 * CARCASS_T:.2f} m "
+                                   f"wide (over {MAX_DOOR_W:.2f} m) to let a {widest:.2f} m wide thing in")
         plinth_h = 0.0
         if node.hollow and node.kind == "furniture":
             plinth_h = max(0.0, MIN_CAVITY_H - node.cavity_dims()[2])
@@ -398,14 +434,28 @@ class _Sizer:
                     node.w, node.d, node.on_pack = max(node.w, w), max(node.d, d), packed
             if in_items:
                 cw, cd, ch = node.cavity_dims()
-                w, d, packed = _fit(in_items, cw, cd, min(cap, MAX_CAVITY_W), in_edges, heights, compact)
+                w, d, packed = _fit(in_items, cw, cd, min(cap, MAX_CAVITY_W, node.cavity_cap), in_edges, heights,
+                                    compact)
+                if node.door and d > max(cd, MAX_DOOR_CAVITY_D) + 1e-9 and node.cavity_cap < MAX_CAVITY_W:
+                    # deeper than the arm reaches in: grow wider after all, the door with it (reported)
+                    w, d, packed = _fit(in_items, cw, max(cd, MAX_DOOR_CAVITY_D), min(cap, MAX_CAVITY_W), in_edges,
+                                        heights, compact)
+                    if w > node.cavity_cap + 1e-9:
+                        node.cavity_cap = w
+                        self.report.append(f"door of {node.name} ({node.type}) is {w + 2 * CARCASS_T:.2f} m wide "
+                                           f"(over {MAX_DOOR_W:.2f} m): a cavity {MAX_DOOR_CAVITY_D:.2f} m deep "
+                                           f"behind a narrower one would not hold what goes in")
                 need_h = max(heights[c] for c, _, _ in in_items) + GAP
-                dw, dd, dh = max(0.0, w - cw), max(0.0, d - cd), max(0.0, need_h - ch)
+                dw, dd, dh = max(0.0, min(w, node.cavity_cap) - cw), max(0.0, d - cd), max(0.0, need_h - ch)
                 changed |= dw > 1e-9 or dd > 1e-9 or dh > 1e-9
                 node.w, node.d, node.h = node.w + dw, node.d + dd, node.h + dh
                 node.in_pack = packed
             if not changed:
                 break
+        if furniture and node.spec.floor and on_items:
+            # a floor is a slab of free floor, not a table top packed full: generous room around its children
+            node.w, node.d, node.on_pack = _fit(on_items, node.w + FLOOR_SPARE_W, node.d + FLOOR_SPARE_D, cap,
+                                                on_edges, heights)
         node.on_pack = [it for it in node.on_pack if not it[0].startswith(RESERVE_PREFIX)]
         node.in_pack = [it for it in node.in_pack if not it[0].startswith(RESERVE_PREFIX)]
         if node.kind == "object" and len(node.on) == 1 and not on_res:
@@ -487,8 +537,10 @@ def _plan_room(name: str, furniture: list[str], nodes: dict[str, _Node], rng: ra
         room.rows = [r for r in room.rows if r]
     longest = max([_band_len(b, nodes) for b in (room.south, room.north, *room.rows)], default=0.0)
     room.width = max(MIN_ROOM, DOOR_COLUMN + longest + EDGE)
-    door_w = max((nodes[n].w for n in furniture if nodes[n].door), default=0.0)
-    room.aisle = max(AISLE, door_w + 0.25)
+    # every aisle of the room is in front of some piece; in front of a door it keeps the open door's
+    # width (the panel stands across it) plus a robot base free beyond the panel's end
+    door_w = max((nodes[n].door_width() for n in furniture), default=0.0)
+    room.aisle = max(AISLE, MIN_AISLE, door_w + DOOR_AISLE)
     return room
 
 
@@ -633,11 +685,12 @@ def _furniture_plan(node: _Node, room: str, x0: float, y_back: float, facing: in
         cw, cd, ch = node.cavity_dims()
         cavity = Box(cx, cy + facing * CARCASS_T / 2, PLINTH_Z + ch / 2, cw / 2, cd / 2, ch / 2)
     if node.door:
-        front = cy + facing * node.d / 2
+        # the door covers the opening (the cavity, centred, plus its side panels), at most MAX_DOOR_W wide
+        front, dw = cy + facing * node.d / 2, node.door_width()
         if facing > 0:
-            door = DoorPlan(x0, front + DOOR_T / 2, node.w, node.h, DOOR_T, 0.0, math.pi / 2)
+            door = DoorPlan(cx - dw / 2, front + DOOR_T / 2, dw, node.h, DOOR_T, 0.0, math.pi / 2)
         else:
-            door = DoorPlan(x0 + node.w, front - DOOR_T / 2, node.w, node.h, DOOR_T, math.pi, math.pi / 2)
+            door = DoorPlan(cx + dw / 2, front - DOOR_T / 2, dw, node.h, DOOR_T, math.pi, math.pi / 2)
     shape = "articulated" if door is not None else ("cylinder" if node.shape == "cylinder" else "box")
     return FurniturePlan(node.name, node.type, room, shape, body, body.top, cavity, door,  # type: ignore[arg-type]
                          against_wall)
@@ -677,6 +730,11 @@ def plan_layout(graph: SceneGraph, *, seed: int = 0, reserve: Reserve | None = N
         return HouseLayout([], [], [], {}, {}, report, WALL_H, WALL_T)
 
     rooms = {name: _plan_room(name, by_room[name], nodes, rng) for name in room_names}
+    for name in room_names:
+        if rooms[name].aisle > AISLE + 1e-9:
+            doored = max((n for n in by_room[name] if nodes[n].door), key=lambda n: nodes[n].door_width())
+            report.append(f"aisles of {name} widened from {AISLE:.2f} m to {rooms[name].aisle:.2f} m: the open door "
+                          f"of {doored} ({nodes[doored].door_width():.2f} m) plus {DOOR_AISLE:.2f} m for the robot")
 
     # the row count that gives the most compact (squarest) house
     best = min(range(1, len(room_names) + 1),

@@ -297,7 +297,8 @@ def test_cavity_objects_lie_by_the_opening_shallowest_first():
         inside = {o.name: abs(o.body.y - front) for o in lay.objects.values() if o.parent == name}
         depth = abs(front - back)
         shallow = [n for n in inside if not n.startswith("pillow")]
-        assert all(inside[n] <= depth / 2 + TOL for n in shallow), (name, inside, depth)
+        # within the arm's reach of the opening (the cavity is at most MAX_DOOR_W wide: two rows here)
+        assert all(inside[n] <= min(depth, 0.5) + TOL for n in shallow), (name, inside, depth)
         for deep in set(inside) - set(shallow):   # a deep thing goes behind the shallow ones
             assert all(inside[deep] > inside[n] for n in shallow), (name, inside)
 
@@ -385,3 +386,119 @@ def test_a_reserve_stretches_supports_and_cavities_for_what_the_goal_puts_there(
     odd = plan_layout(g, reserve={"study_1": [("book_5", "on")], "shelf_2": [("book_5", "on")]})
     assert any("study_1 is not placed" in line for line in odd.report)
     assert odd == plan_layout(g, reserve={"study_1": [("book_5", "on")]})   # already there: nothing changes
+
+
+# ---------------------------------------------------------------------- aisles, doors, floors
+def _door_graph(boxes: int = 4) -> SceneGraph:
+    """A kitchen with a fridge, a cabinet stuffed with things (it would be stretched wide), a table and a floor."""
+    objects = [Entity(f"box_{i}", "box") for i in range(10, 10 + boxes)]
+    objects += [Entity(f"apple_{i}", "apple") for i in (20, 21)]
+    links = [Link("kitchen_1", n, "in") for n in ("fridge_1", "cabinet_2", "table_3", "floor_4", "counter_5")]
+    links += [Link("cabinet_2", f"box_{i}", "in") for i in range(10, 10 + boxes)]
+    links += [Link("floor_4", "apple_20", "on"), Link("floor_4", "apple_21", "on")]
+    return SceneGraph(
+        rooms=[Entity("kitchen_1")],
+        furnitures=[Entity("fridge_1", "fridge"), Entity("cabinet_2", "cabinet"), Entity("table_3", "table"),
+                    Entity("floor_4", "floor"), Entity("counter_5", "counter")],
+        objects=objects, agents=[Actor("agent_0", "kitchen_1")], links=links)
+
+
+def _x_overlap(a: Box, b: Box) -> float:
+    return min(a.x + a.hx, b.x + b.hx) - max(a.x - a.hx, b.x - b.hx)
+
+
+def _door_front(lay: HouseLayout, name: str) -> Box:
+    """The floor in front of `name`'s door that must stay free: its width, out to door width + DOOR_AISLE."""
+    from scenes.layout import DOOR_AISLE, door_box
+    f = lay.furniture[name]
+    d = door_box(f.door)
+    facing = 1.0 if f.door.closed_yaw == 0.0 else -1.0
+    depth = f.door.width + DOOR_AISLE
+    y0 = d.y + facing * d.hy
+    return Box(d.x, y0 + facing * depth / 2, 1.0, d.hx, depth / 2, 1.0)
+
+
+def test_a_free_aisle_of_door_width_plus_a_base_lies_in_front_of_every_door(tgpo_demo_dir: Path):
+    graphs = [("door_graph", _door_graph()), *_graphs(tgpo_demo_dir)]
+    for name, g in graphs:
+        lay = plan_layout(g)
+        for f in lay.furniture.values():
+            if f.door is None:
+                continue
+            keep = _door_front(lay, f.name)
+            room = next(r for r in lay.rooms if r.name == f.room)
+            assert room.y0 - TOL <= keep.y - keep.hy and keep.y + keep.hy <= room.y1 + TOL, (name, f.name)
+            for other in lay.furniture.values():
+                if other.name == f.name:
+                    continue
+                b = other.body
+                clear = _x_overlap(keep, b) <= TOL or abs(keep.y - b.y) >= keep.hy + b.hy - TOL
+                assert clear, (name, f.name, other.name)
+    lay = plan_layout(_door_graph())
+    assert any("aisles of kitchen_1 widened" in line for line in lay.report)
+
+
+def test_facing_pieces_keep_an_aisle_of_at_least_0_8_m(tgpo_demo_dir: Path):
+    for name, g in [("door_graph", _door_graph()), *_graphs(tgpo_demo_dir)]:
+        lay = plan_layout(g)
+        pieces = list(lay.furniture.values())
+        for i, a in enumerate(pieces):
+            for b in pieces[i + 1:]:
+                if a.room != b.room or _x_overlap(a.body, b.body) <= TOL:
+                    continue
+                gap = abs(a.body.y - b.body.y) - a.body.hy - b.body.hy
+                for f in (a, b):   # a closed door stands in front of its body
+                    if f.door is not None:
+                        gap -= f.door.thickness
+                assert gap >= 0.8 - TOL, (name, a.name, b.name, gap)
+
+
+def test_no_door_is_wider_than_0_8_m_and_it_covers_its_cavity():
+    from scenes.layout import MAX_DOOR_W, door_box
+    lay = plan_layout(_door_graph())
+    cab = lay.furniture["cabinet_2"]
+    assert any("stretched cabinet_2" in line for line in lay.report)   # it had to grow: deeper, not wider
+    for f in lay.furniture.values():
+        if f.door is None:
+            continue
+        assert f.door.width <= MAX_DOOR_W + TOL, f.name
+        d, c = door_box(f.door), f.cavity
+        assert c is not None
+        assert d.x - d.hx <= c.x - c.hx + TOL and c.x + c.hx <= d.x + d.hx + TOL, f.name   # the door covers it
+        assert _inside(c, f.body)
+    assert cab.body.hx * 2 == pytest.approx(lookup("cabinet", "furniture").spec.size[0])
+    for o in lay.objects.values():
+        if o.parent == "cabinet_2":
+            assert _inside(o.body, cab.cavity), o.name
+    # a wide body (a catalog sideboard) keeps solid carcass beside its one narrower door
+    g = SceneGraph(rooms=[Entity("dining_1")], furnitures=[Entity("sideboard_1", "sideboard")], objects=[],
+                   agents=[Actor("agent_0", "dining_1")], links=[Link("dining_1", "sideboard_1", "in")])
+    sb = plan_layout(g).furniture["sideboard_1"]
+    assert sb.body.hx * 2 > MAX_DOOR_W and sb.door.width <= MAX_DOOR_W + TOL
+    assert sb.door.hinge_x == pytest.approx(sb.body.x - sb.door.width / 2)   # centred on the front
+
+
+def test_a_door_grows_past_0_8_m_only_when_a_reachable_cavity_behind_it_could_not_hold_the_contents():
+    from scenes.layout import MAX_DOOR_CAVITY_D, MAX_DOOR_W
+    lay = plan_layout(_door_graph(boxes=10))
+    cab = lay.furniture["cabinet_2"]
+    assert cab.door.width > MAX_DOOR_W
+    assert cab.cavity.hy * 2 <= MAX_DOOR_CAVITY_D + TOL      # it stays within the arm's reach in depth
+    assert any("door of cabinet_2" in line and "wide (over" in line for line in lay.report)
+
+
+def test_a_floor_is_a_low_free_slab_with_room_to_spare():
+    from scenes.catalog import FLOOR_H
+    from scenes.layout import FLOOR_SPARE_W
+    lay = plan_layout(_door_graph())
+    fl = lay.furniture["floor_4"]
+    assert fl.shape == "box" and fl.door is None and fl.cavity is None and not fl.against_wall
+    assert fl.body.bottom == pytest.approx(0.0) and fl.support_z == pytest.approx(FLOOR_H)
+    kids = [o for o in lay.objects.values() if o.parent == "floor_4"]
+    assert len(kids) == 2
+    for o in kids:
+        assert o.body.bottom == pytest.approx(fl.support_z)
+        assert _inside(Box(o.body.x, o.body.y, fl.body.z, o.body.hx, o.body.hy, fl.body.hz), fl.body)
+    used = sum(4 * o.body.hx * o.body.hy for o in kids)
+    assert 4 * fl.body.hx * fl.body.hy > used + FLOOR_SPARE_W * 2 * fl.body.hy - TOL   # generous, not packed full
+    assert not any("'floor' not in catalog" in line for line in lay.report)
