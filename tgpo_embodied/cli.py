@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 from scenes.graph import SceneGraphError
 from tgpo_embodied.cli_base import EXIT_BAD_INPUT, EXIT_OK, UsageError, read_text
+from tgpo_embodied.cli_data import add_data_parser
 from tgpo_embodied.cli_episode import add_episode_parser
 from tgpo_embodied.cli_eval import add_eval_parser
 
@@ -294,6 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_sim_run)
     add_episode_parser(sub)
     add_eval_parser(sub)
+    add_data_parser(sub)
     return parser
 
 

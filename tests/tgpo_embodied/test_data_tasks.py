@@ -137,3 +137,34 @@ def test_wording_humanises_types_and_fills_templates():
     assert W.humanise("coffee_table") == "coffee table" and W.humanise("living_room_15") == "living room"
     text = W.expand("[a|b] {x}[, please|]", random.Random(0), {"x": "mug"})
     assert text in {"a mug", "b mug", "a mug, please", "b mug, please"}
+
+
+def test_generation_does_not_depend_on_the_hash_seed():
+    """Sets iterated in scene analysis (receptacles) once made the tasks depend on PYTHONHASHSEED."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import json; from scenes.procedural import generate_household; "
+            "from tgpo_embodied.data import generate_personas, generate_tasks; "
+            "s = [generate_household(k, 120) for k in range(3)]; p = generate_personas(1, 50); "
+            "print(json.dumps([t.to_dict(inline_scene=False) for c in ('easy', 'complex', 'abstract') "
+            "for t in generate_tasks(s, p, c, 20, seed=5)]))")
+    outs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                           env={**os.environ, "PYTHONHASHSEED": h}).stdout for h in ("1", "2")]
+    assert outs[0] == outs[1] and len(outs[0]) > 1000
+
+
+def test_energy_savers_get_no_contradictory_switch_off(scene):
+    """A drink's all-of needs the maker on at the end; an added 'maker off' made R_comp = 1 impossible."""
+    info = scene_info(scene)
+    saver = Persona(id="p-eva", name="Eva", age=40, occupation="nurse", preferences=["saves energy"], situation="")
+    makers = 0
+    for k in range(20):
+        conds = need_conditions("coffee", info, saver, random.Random(k))
+        on = {a for c in conds if isinstance(c, dict) for m in c.get("any-of", [c])
+              for a in (m.get("all-of", []) if isinstance(m, dict) else [m]) if a.startswith("(is_powered_on")}
+        offs = {c for c in conds if isinstance(c, str) and c.startswith("(not (is_powered_on")}
+        assert not any(o.removeprefix("(not ").removesuffix(")") in on for o in offs)
+        makers += bool(on)
+    assert makers      # the scene has a coffee maker: the check above was exercised
