@@ -1,0 +1,77 @@
+"""The learned subgoal policy: a causal LM checkpoint behind the `SubgoalPolicy` interface.
+
+It sees only the instruction and the scene graph (never the goal specification), writes
+the paper's text format by decoding, and returns whatever it wrote: a malformed output
+is the verifier's to score (0), not an error here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from tgpo_embodied.generation import Completion, generate
+from tgpo_embodied.models import load_model
+from tgpo_embodied.policy import PolicyRequest
+from tgpo_embodied.prompt import build_prompt
+
+
+class LearnedPolicy:
+    """A checkpoint (directory, or a spec `load_model` resolves, e.g. `smollm2-135m`) as a subgoal policy.
+
+    `greedy=True` (evaluation) decodes deterministically; otherwise it samples with
+    `temperature`/`top_p`, seeded by `request.seed`, so the same request gives the same text.
+    """
+
+    is_oracle = False
+
+    def __init__(self, checkpoint_path: str | Path, *, greedy: bool = True, temperature: float = 1.0,
+                 top_p: float = 1.0, max_new_tokens: int = 1024, device: str | None = None,
+                 name: str | None = None) -> None:
+        checkpoint = load_model(checkpoint_path, device=device)
+        self._init(checkpoint.model, checkpoint.tokenizer, name or Path(str(checkpoint_path)).name, greedy=greedy,
+                   temperature=temperature, top_p=top_p, max_new_tokens=max_new_tokens)
+        self.card = checkpoint.card
+
+    @classmethod
+    def from_model(cls, model: Any, tokenizer: Any, name: str, *, greedy: bool = True, temperature: float = 1.0,
+                   top_p: float = 1.0, max_new_tokens: int = 1024) -> LearnedPolicy:
+        """A policy over an in-memory model (e.g. evaluation during training), without a checkpoint on disk."""
+        policy = cls.__new__(cls)
+        policy._init(model, tokenizer, name, greedy=greedy, temperature=temperature, top_p=top_p,
+                     max_new_tokens=max_new_tokens)
+        policy.card = {}
+        return policy
+
+    def _init(self, model: Any, tokenizer: Any, name: str, *, greedy: bool, temperature: float, top_p: float,
+              max_new_tokens: int) -> None:
+        self.model, self.tokenizer, self.name = model, tokenizer, name
+        self.greedy, self.temperature, self.top_p, self.max_new_tokens = greedy, temperature, top_p, max_new_tokens
+
+    def prompt(self, request: PolicyRequest) -> str:
+        """The model's input for a request: instruction and scene only."""
+        return build_prompt(request.instruction, request.scene, self.tokenizer)
+
+    def complete(self, requests: Sequence[PolicyRequest], *, forced_prefixes: Sequence[str | None] | None = None,
+                 num_samples: int = 1) -> list[Completion]:
+        """Completions (with token ids) for several requests; sampling is seeded by the first request's seed."""
+        if not requests:
+            return []
+        return generate(self.model, self.tokenizer, [self.prompt(r) for r in requests],
+                        forced_prefixes=forced_prefixes, greedy=self.greedy, temperature=self.temperature,
+                        top_p=self.top_p, max_new_tokens=self.max_new_tokens, num_samples=num_samples,
+                        seed=requests[0].seed)
+
+    def propose(self, request: PolicyRequest) -> str:
+        """The policy output text for one request (possibly malformed)."""
+        return self.complete([request])[0].text
+
+    def propose_many(self, requests: Sequence[PolicyRequest]) -> list[str]:
+        """`propose` for several requests in batches (greedy: the same texts as one by one, up to float noise)."""
+        if self.greedy:
+            return [c.text for c in self.complete(requests)]
+        return [self.propose(r) for r in requests]
+
+
+__all__ = ["LearnedPolicy"]

@@ -1,0 +1,223 @@
+"""The policy prompt: instruction + scene graph as text, the same for every tokenizer and model tier.
+
+The scene is written as an indented tree, one line per node, so that a 150-node house
+fits a small context (about 8-10 tokens per node with the tiny tokenizer):
+
+```
+kitchen_1 is_clean require_floor_cleaner
+ in kitchen_counter_4 :counter is_clean
+  on mug_12 is_clean requires_water_to_clean
+ in refrigerator_5 can_be_opened !is_open is_powerable is_powered_on
+...
+agent_0 at bedroom_3 holds nothing
+person_0 at living_room_2 holds nothing
+```
+
+Every node of the graph is present exactly once. A line is
+`<indent><link kind> <name>[ @<category>][ :<type>] <states>`: the indent is the depth
+below the root (one space per level), the link kind (`in`/`on`) is how the node sits in
+its parent (absent at the root), the category is written only where it is not the one
+its depth implies (root: room, depth 1: furniture, deeper: object), the type only where
+it is not the name without its `_N` suffix, true states by name and false ones as
+`!name`, in the order the scene lists them. Nodes whose parent is not in the graph (or
+that sit in a cycle) become roots tagged `^<kind>:<parent>`. Actors come last, with
+their location and what they hold.
+
+The completion (training target) is exactly the canonical policy output text
+(`PolicyOutput.to_text()`); the goal specification is never part of the prompt.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from typing import Any
+
+from planner.policy_output import PolicyOutput, parse_policy_output
+from scenes.graph import Actor, Entity, SceneGraph
+
+SYSTEM_PROMPT = (
+    "You plan household tasks for a robot (agent_0) from a scene graph. Write '### Task Decomposition ###' "
+    "with numbered steps, then '### Subgoal Grounding ###' restating each step with its PDDL goal atoms "
+    "('Subtask goal: [...]') and extra objects the planner needs ('Implicitly related object: [...]'). "
+    "Use only object names from the scene."
+)
+
+#: Section markers of the plain format (tokenizers without a chat template).
+INSTRUCTION_MARKER = "### Instruction ###"
+SCENE_MARKER = "### Scene ###"
+ANSWER_MARKER = "### Answer ###"
+
+_DEFAULT_CATEGORY = ("room", "furniture")  # by depth; deeper nodes default to "object"
+_SUFFIX_RE = re.compile(r"_[0-9]+$")
+
+
+def _stem(name: str) -> str:
+    return _SUFFIX_RE.sub("", name)
+
+
+def _states_text(states: dict[str, Any]) -> str:
+    parts = []
+    for key, value in states.items():
+        if value is True:
+            parts.append(key)
+        elif value is False:
+            parts.append("!" + key)
+        else:  # not produced by the reader, but never lose information
+            parts.append(f"{key}={value}")
+    return " ".join(parts)
+
+
+def _node_line(entity: Entity, category: str, depth: int, kind: str | None, tag: str = "") -> str:
+    default = _DEFAULT_CATEGORY[depth] if depth < len(_DEFAULT_CATEGORY) else "object"
+    parts = [" " * depth + (f"{kind} " if kind else "") + entity.name]
+    if tag:
+        parts.append(tag)
+    if category != default:
+        parts.append("@" + category)
+    if entity.type is not None and entity.type != _stem(entity.name):
+        parts.append(":" + entity.type)
+    states = _states_text(entity.states)
+    if states:
+        parts.append(states)
+    return " ".join(parts)
+
+
+def _actor_line(actor: Actor) -> str:
+    held = " ".join(actor.held) if actor.held else "nothing"
+    return f"{actor.name} at {actor.location} holds {held}"
+
+
+def serialize_scene(scene: SceneGraph) -> str:
+    """The scene graph as the compact tree described in the module docstring (deterministic, lossless for
+    names, categories, types, states, in/on links and actors)."""
+    entities: list[tuple[Entity, str]] = [
+        *((e, "room") for e in scene.rooms),
+        *((e, "furniture") for e in scene.furnitures),
+        *((e, "object") for e in scene.objects),
+    ]
+    known = {e.name for e, _ in entities}
+    parent_of: dict[str, tuple[str, str]] = {}
+    for link in scene.links:  # first link wins, like SceneGraph.parent
+        if link.child in known and link.child not in parent_of:
+            parent_of[link.child] = (link.parent, link.kind)
+    children: dict[str, list[tuple[Entity, str]]] = {}
+    roots: list[tuple[Entity, str]] = []
+    for entity, category in entities:
+        parent = parent_of.get(entity.name)
+        if parent is not None and parent[0] in known and parent[0] != entity.name:
+            children.setdefault(parent[0], []).append((entity, category))
+        else:
+            roots.append((entity, category))
+
+    lines: list[str] = []
+    done: set[str] = set()
+
+    def walk(entity: Entity, category: str, depth: int, kind: str | None, tag: str = "") -> None:
+        stack = [(entity, category, depth, kind, tag)]
+        while stack:  # iterative: a deep (or adversarial) tree cannot hit the recursion limit
+            ent, cat, d, k, t = stack.pop()
+            if ent.name in done:
+                continue
+            done.add(ent.name)
+            lines.append(_node_line(ent, cat, d, k, t))
+            kids = children.get(ent.name, [])
+            stack.extend((c, ccat, d + 1, parent_of[c.name][1], "") for c, ccat in reversed(kids))
+
+    for entity, category in roots:
+        parent = parent_of.get(entity.name)
+        tag = f"^{parent[1]}:{parent[0]}" if parent is not None else ""
+        walk(entity, category, 0, None, tag)
+    for entity, category in entities:  # cycles: nodes never reached from a root
+        if entity.name not in done:
+            parent = parent_of[entity.name]
+            walk(entity, category, 0, None, f"^{parent[1]}:{parent[0]}")
+    lines.extend(_actor_line(a) for a in (*scene.agents, *scene.persons))
+    return "\n".join(lines)
+
+
+def user_message(instruction: str, scene: SceneGraph) -> str:
+    """The user turn: the instruction, then the scene."""
+    return f"Instruction: {instruction.strip()}\nScene:\n{serialize_scene(scene)}"
+
+
+def build_messages(instruction: str, scene: SceneGraph, *, system: str = SYSTEM_PROMPT) -> list[dict[str, str]]:
+    """Chat messages (system + user) for models with a chat template."""
+    return [{"role": "system", "content": system}, {"role": "user", "content": user_message(instruction, scene)}]
+
+
+def has_chat_template(tokenizer: Any) -> bool:
+    return bool(getattr(tokenizer, "chat_template", None))
+
+
+def plain_prompt(instruction: str, scene: SceneGraph, *, system: str = SYSTEM_PROMPT) -> str:
+    """The prompt for tokenizers without a chat template: clear section markers, answer last."""
+    return (f"{system}\n\n{INSTRUCTION_MARKER}\n{instruction.strip()}\n\n{SCENE_MARKER}\n{serialize_scene(scene)}"
+            f"\n\n{ANSWER_MARKER}\n")
+
+
+def build_prompt(instruction: str, scene: SceneGraph, tokenizer: Any = None, *, system: str = SYSTEM_PROMPT) -> str:
+    """The text given to the model: the chat template with a generation prompt when the tokenizer has one,
+    else the plain format. The model's completion follows this text directly."""
+    if tokenizer is not None and has_chat_template(tokenizer):
+        text = tokenizer.apply_chat_template(build_messages(instruction, scene, system=system), tokenize=False,
+                                             add_generation_prompt=True)
+        assert isinstance(text, str)
+        return text
+    return plain_prompt(instruction, scene, system=system)
+
+
+def completion_text(output: PolicyOutput | str) -> str:
+    """The training target: the canonical policy output text. A string is parsed and re-rendered canonically
+    (so annotator formatting quirks do not reach the model); one that does not parse raises ValueError."""
+    if isinstance(output, PolicyOutput):
+        return output.to_text()
+    parsed = parse_policy_output(output)
+    if parsed.output is None:
+        raise ValueError("reference output does not parse: " + "; ".join(e.message for e in parsed.errors[:3]))
+    return parsed.output.to_text()
+
+
+def end_of_completion(tokenizer: Any) -> str:
+    """The text that ends a completion in training: `<|im_end|>` under a ChatML template, else the eos token."""
+    if has_chat_template(tokenizer) and "<|im_end|>" in tokenizer.get_vocab():
+        return "<|im_end|>"
+    return tokenizer.eos_token or ""
+
+
+def encode_example(tokenizer: Any, prompt: str, completion: str) -> tuple[list[int], list[int]]:
+    """Token ids of (prompt, completion + end token), tokenised separately exactly as `generation` does at
+    inference (the prompt, then the completion's own tokens), so SFT and decoding see the same boundary."""
+    prompt_ids = tokenizer(prompt, add_special_tokens=False)["input_ids"]
+    completion_ids = tokenizer(completion + end_of_completion(tokenizer), add_special_tokens=False)["input_ids"]
+    return list(prompt_ids), list(completion_ids)
+
+
+def count_nodes(scene: SceneGraph) -> int:
+    """Nodes of the graph: rooms, furniture, objects, agents and persons."""
+    return len(scene.rooms) + len(scene.furnitures) + len(scene.objects) + len(scene.agents) + len(scene.persons)
+
+
+def tokens_per_node(scene: SceneGraph, tokenizer: Any) -> float:
+    """Tokens of the serialised scene per node (the measure of compactness)."""
+    n = len(tokenizer(serialize_scene(scene), add_special_tokens=False)["input_ids"])
+    return n / max(count_nodes(scene), 1)
+
+
+def corpus_texts(items: Sequence[tuple[str, SceneGraph, str | None]]) -> list[str]:
+    """Texts to train a tokenizer on: (instruction, scene, reference output or None) -> system + user turn and
+    the canonical reference output (when it parses)."""
+    texts = [SYSTEM_PROMPT]
+    for instruction, scene, reference in items:
+        texts.append(user_message(instruction, scene))
+        if reference:
+            try:
+                texts.append(completion_text(reference))
+            except ValueError:
+                texts.append(reference)
+    return texts
+
+
+__all__ = ["ANSWER_MARKER", "INSTRUCTION_MARKER", "SCENE_MARKER", "SYSTEM_PROMPT", "build_messages", "build_prompt",
+           "completion_text", "corpus_texts", "count_nodes", "encode_example", "end_of_completion",
+           "has_chat_template", "plain_prompt", "serialize_scene", "tokens_per_node", "user_message"]
