@@ -18,6 +18,8 @@ from tgpo_embodied.cli_base import EXIT_BAD_INPUT, EXIT_OK, UsageError, read_tex
 from tgpo_embodied.cli_data import add_data_parser
 from tgpo_embodied.cli_episode import add_episode_parser
 from tgpo_embodied.cli_eval import add_eval_parser
+from tgpo_embodied.cli_plan import add_plan_parser
+from tgpo_embodied.cli_train import add_train_parser
 
 if TYPE_CHECKING:
     from planner.verifier import VerificationResult
@@ -296,6 +298,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_episode_parser(sub)
     add_eval_parser(sub)
     add_data_parser(sub)
+    add_plan_parser(sub)
+    add_train_parser(sub)
     return parser
 
 

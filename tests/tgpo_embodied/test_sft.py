@@ -1,0 +1,156 @@
+"""SFT on TRL: completion-only masking, a micro run whose loss falls, resume equivalence, configs, CLI errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from scenes.reader import load_scene
+from tgpo_embodied.cli import main
+from tgpo_embodied.data import generate_personas, generate_tasks
+from tgpo_embodied.models import load_checkpoint
+from tgpo_embodied.policy import PolicyRequest
+from tgpo_embodied.reference_policy import ReferencePolicy
+from tgpo_embodied.task import write_tasks
+from tgpo_embodied.training import ConfigError, config_from_dict, load_config
+from tgpo_embodied.training.data import encode_tasks, example_texts, to_dataset
+from tgpo_embodied.training.sft import (
+    FINAL_DIR,
+    LOG_FILE,
+    PLOT_FILE,
+    build_model_and_tokenizer,
+    last_checkpoint,
+    load_training_tasks,
+    make_trainer,
+    run_sft,
+    sft_arguments,
+)
+from tgpo_embodied.training.state_io import PICKLED
+
+ROOT = Path(__file__).resolve().parents[2]
+MICRO = {"hidden_size": 32, "num_hidden_layers": 2, "num_attention_heads": 2, "num_key_value_heads": 1,
+         "intermediate_size": 64}
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory) -> Path:
+    """Six easy tasks over the example scene, annotated by the reference policy, as DIR/train.jsonl."""
+    scene = load_scene(ROOT / "examples" / "coffee_scene.json")
+    tasks = generate_tasks([scene], generate_personas(3, 20), "easy", 6, seed=11, split="train")
+    with ReferencePolicy() as oracle:
+        for task in tasks:
+            task.reference_output = oracle.propose(PolicyRequest(task.instruction, task.scene, task.goal))
+    out = tmp_path_factory.mktemp("sftdata")
+    write_tasks(out / "train.jsonl", tasks)
+    return out
+
+
+def micro(data_dir: Path, out: Path, **over) -> object:
+    fields = {"model": "tiny", "data": str(data_dir), "out": str(out), "max_steps": 30, "batch_size": 2,
+              "grad_accumulation": 1, "lr": 3e-3, "warmup_ratio": 0.0, "lr_scheduler": "constant",
+              "logging_steps": 1, "save_steps": 1000, "max_length": 2048, "vocab_size": 400, "tiny": MICRO,
+              "cpu_threads": 1}
+    return config_from_dict({**fields, **over})
+
+
+def test_labels_are_masked_exactly_on_prompt_tokens(data_dir, tmp_path):
+    cfg = micro(data_dir, tmp_path / "run")
+    tasks = load_training_tasks(cfg)
+    model, tokenizer, _ = build_model_and_tokenizer(cfg, tasks, None)
+    encoded = encode_tasks(tasks, tokenizer, max_length=cfg.max_length)
+    trainer = make_trainer(model, tokenizer, to_dataset(encoded), sft_arguments(cfg, accumulation=1, progress=False))
+    rows = list(trainer.train_dataset)
+    assert len(rows) == len(tasks) == encoded.stats()["examples"]
+    for task, row in zip(tasks, rows, strict=True):
+        prompt, completion = example_texts(task, tokenizer)
+        prompt_ids = tokenizer(prompt, add_special_tokens=False)["input_ids"]
+        ids, labels = row["input_ids"], row["labels"]
+        assert ids[: len(prompt_ids)] == prompt_ids
+        assert all(label == -100 for label in labels[: len(prompt_ids)])
+        assert labels[len(prompt_ids):] == ids[len(prompt_ids):]  # every completion token is a target
+        assert ids[-1] == tokenizer.eos_token_id  # the end token <|im_end|> is learned too
+        assert tokenizer.decode(ids[len(prompt_ids):], skip_special_tokens=True) == completion
+    batch = trainer.data_collator(rows[:2])  # TRL's collator pads labels with -100, never unmasks the prompt
+    n0 = len(rows[0]["input_ids"])
+    assert batch["labels"][0, :n0].tolist() == rows[0]["labels"]
+    assert (batch["labels"][0, n0:] == -100).all()
+
+
+def test_overlong_examples_are_dropped_or_truncated_and_counted(data_dir, tmp_path):
+    cfg = micro(data_dir, tmp_path / "run")
+    tasks = load_training_tasks(cfg)
+    _, tokenizer, _ = build_model_and_tokenizer(cfg, tasks, None)
+    full = encode_tasks(tasks, tokenizer, max_length=100_000)
+    lengths = sorted(len(r["input_ids"]) for r in full.rows)
+    cut = lengths[len(lengths) // 2]
+    dropped = encode_tasks(tasks, tokenizer, max_length=cut, overlong="drop")
+    assert dropped.overlong_dropped == sum(n > cut for n in lengths) > 0
+    assert all(len(r["input_ids"]) <= cut for r in dropped.rows)
+    truncated = encode_tasks(tasks, tokenizer, max_length=cut, overlong="truncate")
+    assert truncated.overlong_truncated + truncated.overlong_dropped == dropped.overlong_dropped
+    assert len(truncated.rows) + truncated.overlong_dropped == len(tasks)
+
+
+def test_micro_sft_loss_falls_and_writes_policy_log_plot_card(data_dir, tmp_path):
+    result = run_sft(micro(data_dir, tmp_path / "run"), progress=False, command="pytest micro")
+    losses = [v for _, v in result.losses]
+    assert len(losses) >= 30
+    assert sum(losses[-5:]) / 5 < sum(losses[:5]) / 5
+    assert (result.out / PLOT_FILE).stat().st_size > 0
+    log = json.loads((result.out / LOG_FILE).read_text())
+    assert log["data"]["examples"] == 6 and log["throughput"]["tokens_per_s"] > 0
+    checkpoint = load_checkpoint(result.out / FINAL_DIR)
+    assert checkpoint.card["command"] == "pytest micro" and checkpoint.card["config"]["max_steps"] == 30
+    assert "measured_results" in checkpoint.card and checkpoint.card["training"]["steps"] == 30
+    written = [p.name for p in result.out.rglob("*") if p.is_file()]
+    assert not [n for n in written if n in PICKLED or n.endswith((".pt", ".pth", ".bin", ".pkl"))]
+
+
+def test_resume_after_interruption_gives_the_same_weights(data_dir, tmp_path):
+    over = {"max_steps": 8, "save_steps": 4, "lr_scheduler": "cosine", "warmup_ratio": 0.25}
+    whole = run_sft(micro(data_dir, tmp_path / "whole", **over), progress=False)
+    part = micro(data_dir, tmp_path / "part", **over)
+    first = run_sft(part, progress=False, stop_after=4)
+    assert first.steps == 4 and last_checkpoint(tmp_path / "part").name == "checkpoint-4"
+    with pytest.raises(Exception, match="--resume"):
+        run_sft(part, progress=False)  # refuses to start over an existing run
+    second = run_sft(part, progress=False, resume=True)
+    assert second.resumed_from.endswith("checkpoint-4") and second.steps == 8
+    assert dict(second.losses)[8] == pytest.approx(dict(whole.losses)[8], rel=1e-4)
+    a = load_file(str(whole.final / "model.safetensors"))
+    b = load_file(str(second.final / "model.safetensors"))
+    assert a.keys() == b.keys()
+    for key in a:
+        torch.testing.assert_close(a[key], b[key], rtol=1e-4, atol=1e-5)
+
+
+def test_shipped_configs_load_and_the_paper_batch_is_32_on_any_gpu_count():
+    paper = load_config(ROOT / "configs" / "sft_paper.yaml")
+    assert (paper.model, paper.epochs, paper.lr, paper.warmup_ratio, paper.max_length) == (
+        "Qwen/Qwen2.5-7B", 3, 5e-6, 0.1, 15000)
+    for gpus in (1, 2, 4, 8):
+        assert paper.batch_size * paper.accumulation_for(gpus) * gpus == 32
+    tiny = load_config(ROOT / "configs" / "sft_tiny_cpu.yaml", out="/tmp/x")
+    assert tiny.model == "tiny" and tiny.out == "/tmp/x"
+    with pytest.raises(ConfigError, match="unknown field"):
+        config_from_dict({"model": "tiny", "learning_rate": 1.0})
+    with pytest.raises(ConfigError, match="overlong"):
+        config_from_dict({"overlong": "wrap"})
+
+
+def test_train_cli_bad_input_exits_2(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("model: tiny\nbatchsize: 4\n")
+    assert main(["train", "sft", "--config", str(bad)]) == 2
+    assert "unknown field" in capsys.readouterr().err
+    assert main(["train", "sft", "--config", str(tmp_path / "missing.yaml")]) == 2
+    good = tmp_path / "good.json"
+    good.write_text(json.dumps({"model": "tiny"}))
+    assert main(["train", "sft", "--config", str(good), "--data", str(tmp_path / "nodata")]) == 2
+    assert "tgpo data build" in capsys.readouterr().err
+    assert main(["train", "sft", "--config", str(good), "--data", str(tmp_path), "--out", str(tmp_path / "o"),
+                 "--resume"]) == 2

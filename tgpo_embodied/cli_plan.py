@@ -1,0 +1,129 @@
+"""`tgpo plan`: one instruction over one scene, through a policy, verified by the planner; prints the
+decomposition trace, the grounded subgoals, each subgoal's verification and the whole plan.
+
+Policies: a checkpoint directory (the learned policy; it sees only the instruction and the scene), or
+`reference` (the oracle, which needs the task's goal specification, `--goal`). The default is the shipped
+checkpoint `checkpoints/tgpo-tiny-sft` (looked up in the working directory, then next to the package).
+Exit 0 when it ran (whatever the verdict), 2 on unusable input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from tgpo_embodied.cli_base import EXIT_OK, UsageError
+
+DEFAULT_CHECKPOINT = Path("checkpoints") / "tgpo-tiny-sft"
+
+
+def default_checkpoint() -> Path | None:
+    """The shipped checkpoint: ./checkpoints/tgpo-tiny-sft, else the one in the source tree, else None."""
+    for root in (Path.cwd(), Path(__file__).resolve().parents[1]):
+        path = root / DEFAULT_CHECKPOINT
+        if (path / "config.json").is_file():
+            return path
+    return None
+
+
+def _policy(spec: str | None, verifier: Any, *, max_new_tokens: int) -> Any:
+    if spec == "reference":
+        from tgpo_embodied.reference_policy import ReferencePolicy
+
+        return ReferencePolicy(verifier)
+    if spec is None:
+        path = default_checkpoint()
+        if path is None:
+            raise UsageError(f"no trained policy at {DEFAULT_CHECKPOINT} (none ships yet): train one with "
+                             "'tgpo train sft --config configs/sft_tiny_cpu.yaml --out runs/sft-tiny' and pass "
+                             "--policy runs/sft-tiny/final, or use --policy reference --goal GOAL.json")
+    else:
+        path = Path(spec)
+        if not path.is_dir():
+            raise UsageError(f"--policy {spec}: not a checkpoint directory (or 'reference')")
+    from tgpo_embodied.learned_policy import LearnedPolicy
+    from tgpo_embodied.models import ModelUnavailable
+
+    try:
+        return LearnedPolicy(path, max_new_tokens=max_new_tokens)
+    except (OSError, ValueError, ModelUnavailable) as err:
+        raise UsageError(f"cannot load the policy checkpoint {path}: {err}") from None
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from planner.goals import GoalSpec, GoalSpecError
+    from planner.policy_output import parse_policy_output
+    from planner.state import object_types
+    from planner.verifier import Verifier
+    from scenes.graph import SceneGraphError
+    from scenes.reader import read_scene
+    from tgpo_embodied.cli import _print_verification
+    from tgpo_embodied.policy import PolicyError, PolicyRequest
+
+    if not args.instruction.strip():
+        raise UsageError("--instruction is empty")
+    if args.goal and args.policy != "reference":
+        raise UsageError("--goal is for the reference (oracle) policy only: a learned policy sees just the "
+                         "instruction and the scene (score an output against a goal with 'tgpo verify')")
+    if args.policy == "reference" and not args.goal:
+        raise UsageError("--policy reference is an oracle and needs the task's goal specification: --goal GOAL.json")
+    try:
+        graph = read_scene(args.scene).graph
+    except SceneGraphError as e:
+        raise UsageError(f"scene {args.scene}: {e}") from None
+    goal = None
+    if args.goal:
+        try:
+            goal = GoalSpec.load(args.goal, object_types=object_types(graph))
+        except GoalSpecError as e:
+            raise UsageError(f"goal {args.goal}: {e}") from None
+    with Verifier(time_limit_s=args.time_limit) as verifier:
+        policy = _policy(args.policy, verifier, max_new_tokens=args.max_new_tokens)
+        t0 = time.perf_counter()
+        try:
+            text = policy.propose(PolicyRequest(instruction=args.instruction, scene=graph, goal=goal, seed=args.seed))
+        except PolicyError as e:
+            raise UsageError(f"policy {policy.name}: {e}") from None
+        policy_s = time.perf_counter() - t0
+        result = verifier.verify(graph, text, goal)
+    if args.json:
+        parsed = parse_policy_output(text)
+        print(json.dumps({
+            "policy": policy.name, "instruction": args.instruction, "scene": args.scene, "policy_s": policy_s,
+            "output": text,
+            "trace": list(parsed.output.trace) if parsed.output is not None else None,
+            "verification": result.to_dict()}, indent=2, default=str))
+        return EXIT_OK
+    print(f"Policy: {policy.name}  ({policy_s:.2f} s)")
+    print()
+    print(text.rstrip() if text.strip() else "(empty output)")
+    print()
+    print("### Verification ###")
+    _print_verification(result)
+    return EXIT_OK
+
+
+def add_plan_parser(sub: Any) -> None:
+    p = sub.add_parser(
+        "plan", help="plan an instruction on a scene with a policy: trace, subgoals, verification, plan",
+        description="Ask a subgoal policy for the decomposition trace and grounded subgoals of an instruction "
+                    "over a scene graph, verify them subgoal by subgoal with the planner (Fast Downward) and print "
+                    "the trace, the subgoals, each one's verdict and the concatenated plan. Exit 0 when it ran "
+                    "(whatever the verdict), 2 on unusable input.")
+    p.add_argument("--scene", required=True, help="scene graph JSON file")
+    p.add_argument("--instruction", required=True, help="the instruction, in quotes")
+    p.add_argument("--policy", default=None, metavar="PATH|reference",
+                   help=f"a policy checkpoint directory, or 'reference' (the oracle; needs --goal); default "
+                        f"{DEFAULT_CHECKPOINT} when it exists")
+    p.add_argument("--goal", help="goal specification JSON (only for --policy reference)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the report")
+    p.add_argument("--seed", type=int, default=0, help="request seed (sampling policies; default 0)")
+    p.add_argument("--max-new-tokens", type=int, default=1024, help="decoding budget of a learned policy")
+    p.add_argument("--time-limit", type=float, default=10.0, help="seconds per planner call (default 10)")
+    p.set_defaults(func=cmd_plan)
+
+
+__all__ = ["DEFAULT_CHECKPOINT", "add_plan_parser", "cmd_plan", "default_checkpoint"]

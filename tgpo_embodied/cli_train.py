@@ -1,0 +1,57 @@
+"""`tgpo train sft`: supervised fine-tuning of the subgoal policy from a config file (`tgpo_embodied.training`).
+
+Runs the same on one CPU and on many GPUs: `accelerate launch -m tgpo_embodied.cli train sft --config ...`.
+Exit 0 when trained, 2 on an unusable config or data, 130 when interrupted (resume with --resume).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from tgpo_embodied.cli_base import EXIT_OK, UsageError
+
+
+def cmd_train_sft(args: argparse.Namespace) -> int:
+    from tgpo_embodied.training.config import ConfigError, load_config
+    from tgpo_embodied.training.sft import TrainingError, run_sft
+
+    try:
+        cfg = load_config(args.config, data=args.data, out=args.out, max_steps=args.max_steps)
+        result = run_sft(cfg, resume=args.resume, progress=not args.quiet,
+                         command=" ".join(["tgpo", *sys.argv[1:]]) if sys.argv else None)
+    except (ConfigError, TrainingError) as err:
+        raise UsageError(str(err)) from None
+    loss = f"{result.losses[-1][1]:.4f}" if result.losses else "n/a"
+    t = result.throughput
+    print(f"trained {result.steps} steps ({t['steps_this_run']} in this run), last logged loss {loss}; "
+          f"{t['examples_per_s']:.2f} examples/s, {t['tokens_per_s']:.0f} tokens/s")
+    print(f"data    {result.data['examples']} examples ({result.data['overlong_dropped']} dropped, "
+          f"{result.data['overlong_truncated']} truncated as longer than the cutoff)")
+    print(f"policy  {result.final}\nlog     {result.out / 'log.json'}, curve {result.out / 'loss.png'}")
+    for check in result.sr_checks:
+        print(f"SR check at step {check['step']}: SR {check['sr']:.3f}, feasible {check['feasible']:.3f} "
+              f"({check['tasks']} tasks)")
+    return EXIT_OK
+
+
+def add_train_parser(sub: Any) -> None:
+    t = sub.add_parser("train", help="train the subgoal policy (sft)", description="Train the subgoal policy.")
+    t_sub = t.add_subparsers(dest="train_command", required=True, metavar="COMMAND")
+    s = t_sub.add_parser(
+        "sft", help="supervised fine-tuning on the reference outputs (completion-only loss)",
+        description="Supervised fine-tuning on the training split's reference outputs: the prompt (instruction + "
+                    "scene) is masked, the loss runs over the completion (trace, subgoals, end token). Writes "
+                    "OUT/checkpoints/ (periodic, resumable), OUT/final/ (the policy, with model card), OUT/log.json "
+                    "and OUT/loss.png. Multi-GPU: accelerate launch -m tgpo_embodied.cli train sft ...")
+    s.add_argument("--config", required=True, help="run config (.yaml or .json; see configs/)")
+    s.add_argument("--data", help="data folder with train.jsonl (overrides the config)")
+    s.add_argument("--out", help="output folder (overrides the config)")
+    s.add_argument("--resume", action="store_true", help="continue from the last checkpoint in the output folder")
+    s.add_argument("--max-steps", type=int, help="stop after N optimiser steps (overrides the config)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_train_sft)
+
+
+__all__ = ["add_train_parser", "cmd_train_sft"]

@@ -1,0 +1,157 @@
+"""SFT run configuration: one YAML (or JSON) file, validated into `SFTRunConfig`.
+
+Batch terms: `batch_size` is the per-device micro-batch; `grad_accumulation` the number
+of micro-batches per optimiser step. `global_batch`, when set, fixes the effective batch
+(per-device batch x accumulation x processes) instead: accumulation is derived from the
+number of processes at launch, so the same file gives the paper's batch of 32 on one GPU
+or on eight (`accelerate launch`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+MODEL_TIERS = ("tiny", "smollm2-135m")
+OVERLONG = ("drop", "truncate")
+DTYPES = ("fp32", "bf16", "fp16")
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot be used; the message names the field."""
+
+
+@dataclass
+class SFTRunConfig:
+    #: `tiny` (built from the data), `smollm2-135m`, or a local checkpoint directory / hub id.
+    model: str = "tiny"
+    data: str = "data"
+    out: str = "runs/sft"
+    #: Training split file inside `data` (or a path).
+    train_file: str = "train.jsonl"
+    epochs: float = 3.0
+    #: Stop after this many optimiser steps (-1: run the epochs).
+    max_steps: int = -1
+    batch_size: int = 1
+    grad_accumulation: int = 1
+    global_batch: int | None = None
+    lr: float = 5e-6
+    lr_scheduler: str = "cosine"
+    warmup_ratio: float = 0.1
+    weight_decay: float = 0.0
+    max_grad_norm: float = 1.0
+    #: Cutoff length in tokens (prompt + completion); longer examples are dropped or truncated (`overlong`).
+    max_length: int = 15000
+    overlong: str = "drop"
+    #: Use only the first N training tasks (None: all).
+    limit: int | None = None
+    seed: int = 0
+    logging_steps: int = 10
+    save_steps: int = 200
+    save_total_limit: int | None = 3
+    #: Periodic SR check: split file in `data` (e.g. test_easy.jsonl), its first `sr_eval_tasks` tasks, every
+    #: `sr_eval_steps` optimiser steps (0: off) and at the end.
+    eval_split: str | None = None
+    sr_eval_tasks: int = 20
+    sr_eval_steps: int = 0
+    sr_max_new_tokens: int = 512
+    dtype: str = "fp32"
+    gradient_checkpointing: bool = False
+    #: Tiny tier only: tokenizer vocabulary, tasks the tokenizer is trained on, and Qwen2 config overrides.
+    vocab_size: int = 6144
+    tokenizer_tasks: int = 5000
+    tiny: dict[str, Any] = field(default_factory=dict)
+    #: Where `tgpo plan` finds the run by default is a copy the user makes; `name` goes into the model card.
+    name: str = "tgpo-sft"
+    dataloader_workers: int = 0
+    #: torch CPU threads (None: torch's default). On shared cores 1 thread can be many times faster than 2:
+    #: OpenMP threads that wait for a busy core stall every op.
+    cpu_threads: int | None = None
+
+    def validate(self) -> SFTRunConfig:
+        def need(ok: bool, message: str) -> None:
+            if not ok:
+                raise ConfigError(message)
+
+        need(bool(self.model), "model: must be tiny, smollm2-135m, a checkpoint directory or a hub id")
+        need(self.epochs > 0 or self.max_steps > 0, "epochs must be > 0 (or max_steps > 0)")
+        need(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size}")
+        need(self.grad_accumulation >= 1, f"grad_accumulation must be >= 1, got {self.grad_accumulation}")
+        need(self.global_batch is None or self.global_batch >= 1, "global_batch must be >= 1")
+        need(self.lr > 0, f"lr must be > 0, got {self.lr}")
+        need(0 <= self.warmup_ratio < 1, f"warmup_ratio must be in [0, 1), got {self.warmup_ratio}")
+        need(self.weight_decay >= 0, "weight_decay must be >= 0")
+        need(self.max_length >= 16, f"max_length must be >= 16, got {self.max_length}")
+        need(self.overlong in OVERLONG, f"overlong must be one of {', '.join(OVERLONG)}, got {self.overlong!r}")
+        need(self.dtype in DTYPES, f"dtype must be one of {', '.join(DTYPES)}, got {self.dtype!r}")
+        need(self.logging_steps >= 1 and self.save_steps >= 1, "logging_steps and save_steps must be >= 1")
+        need(self.limit is None or self.limit >= 1, "limit must be >= 1")
+        need(self.sr_eval_steps >= 0 and self.sr_eval_tasks >= 1, "sr_eval_steps >= 0 and sr_eval_tasks >= 1")
+        need(self.vocab_size >= 300, "vocab_size must be >= 300 (256 bytes + specials)")
+        need(self.cpu_threads is None or self.cpu_threads >= 1, "cpu_threads must be >= 1 (or null)")
+        need(isinstance(self.tiny, dict), "tiny: must be a mapping of Qwen2 config overrides")
+        return self
+
+    def accumulation_for(self, world_size: int) -> int:
+        """Micro-batches per step on `world_size` processes (from `global_batch` when it is set)."""
+        if self.global_batch is None:
+            return self.grad_accumulation
+        per_step = self.batch_size * max(world_size, 1)
+        if self.global_batch % per_step:
+            raise ConfigError(f"global_batch {self.global_batch} is not a multiple of batch_size {self.batch_size} "
+                              f"x {world_size} processes")
+        return self.global_batch // per_step
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def config_from_dict(data: Any, *, where: str = "config") -> SFTRunConfig:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a mapping of fields, got {type(data).__name__}")
+    known = {f.name: f for f in dataclasses.fields(SFTRunConfig)}
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ConfigError(f"{where}: unknown field(s) {', '.join(unknown)}; known: {', '.join(known)}")
+    values = dict(data)
+    for key in ("lr", "warmup_ratio", "weight_decay", "epochs", "max_grad_norm"):
+        if isinstance(values.get(key), str):  # YAML reads 5e-6 (no dot) as a string
+            try:
+                values[key] = float(values[key])
+            except ValueError:
+                raise ConfigError(f"{where}: {key} must be a number, got {values[key]!r}") from None
+    try:
+        cfg = SFTRunConfig(**values)
+    except TypeError as err:
+        raise ConfigError(f"{where}: {err}") from None
+    return cfg.validate()
+
+
+def load_config(path: str | Path, **overrides: Any) -> SFTRunConfig:
+    """A config file (`.yaml`/`.yml` or `.json`), with `overrides` (None values ignored) applied on top."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"cannot read config {path}: {err.strerror or err}") from None
+    if path.suffix in (".yaml", ".yml"):
+        import yaml
+
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise ConfigError(f"config {path}: not valid YAML: {err}") from None
+    else:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise ConfigError(f"config {path}: not valid JSON: {err.msg} (line {err.lineno})") from None
+    if isinstance(data, dict):
+        data = {**data, **{k: v for k, v in overrides.items() if v is not None}}
+    return config_from_dict(data, where=f"config {path}")
+
+
+__all__ = ["DTYPES", "MODEL_TIERS", "OVERLONG", "ConfigError", "SFTRunConfig", "config_from_dict", "load_config"]

@@ -1,0 +1,353 @@
+"""Supervised fine-tuning of the subgoal policy on the completion only, on TRL's `SFTTrainer`.
+
+How TRL is used: the training set is handed over *pre-tokenised* (`input_ids` +
+`completion_mask`, built by `training.data.encode_tasks` with `prompt.encode_example`, i.e.
+prompt and completion tokenised separately exactly as `generation` decodes), so TRL skips its
+own tokenisation; `completion_only_loss=True` makes TRL set labels to -100 on every prompt
+token, and its collator pads. Everything else (optimiser, cosine schedule with warm-up,
+gradient accumulation, bf16, checkpoint rotation, resume with data order and RNG, multi-GPU
+through accelerate) is TRL's / transformers' own. The tokenizer is passed as an object
+(`processing_class`), never re-loaded by name (which would swap in Qwen2Tokenizer for our
+tiny checkpoints). `SafeStateMixin` keeps checkpoints free of pickles.
+
+Layout of OUT: `checkpoints/checkpoint-N/` (periodic, resumable), `final/` (the trained
+policy, `models.save_checkpoint`, with model card), `log.json` (every logged step, SR
+checks, data counts, throughput), `loss.png`, `config.json` (the resolved config).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from tgpo_embodied.training.config import ConfigError, SFTRunConfig
+
+LOG_FILE, PLOT_FILE, FINAL_DIR, CHECKPOINTS_DIR = "log.json", "loss.png", "final", "checkpoints"
+
+
+class TrainingError(RuntimeError):
+    """A run that cannot start (no data, no model); the message says what to do."""
+
+
+@dataclass
+class SFTResult:
+    out: Path
+    final: Path
+    steps: int
+    train_loss: float | None
+    losses: list[tuple[int, float]]
+    data: dict[str, Any]
+    throughput: dict[str, float]
+    sr_checks: list[dict[str, Any]] = field(default_factory=list)
+    resumed_from: str | None = None
+
+
+# ----------------------------------------------------------------------------------------- helpers
+
+def _resolve(data_dir: Path, name: str) -> Path:
+    path = Path(name)
+    return path if path.is_absolute() or path.exists() else data_dir / name
+
+
+def load_training_tasks(cfg: SFTRunConfig) -> list[Any]:
+    from tgpo_embodied.task import TaskError, load_tasks
+
+    path = _resolve(Path(cfg.data), cfg.train_file)
+    if not path.is_file():
+        raise TrainingError(f"no training file {path}; build the data with 'tgpo data build --out {cfg.data} "
+                            f"--train N' or pass --data DIR")
+    try:
+        tasks = load_tasks(path)
+    except TaskError as err:
+        raise TrainingError(str(err)) from None
+    return tasks[: cfg.limit] if cfg.limit else tasks
+
+
+def last_checkpoint(out: Path) -> Path | None:
+    """The newest `checkpoint-N` folder under OUT/checkpoints that holds a trainer state."""
+    root = out / CHECKPOINTS_DIR
+    found = [p for p in root.glob("checkpoint-*") if p.name.split("-")[-1].isdigit() and
+             (p / "trainer_state.json").is_file()] if root.is_dir() else []
+    return max(found, key=lambda p: int(p.name.split("-")[-1])) if found else None
+
+
+def build_model_and_tokenizer(cfg: SFTRunConfig, tasks: list[Any], resume_from: Path | None) -> tuple[Any, Any, str]:
+    """(model, tokenizer, base description). On resume the tiny tier reuses the checkpoint's tokenizer (the model
+    is rebuilt with the same shape; the Trainer then loads the weights)."""
+    import torch
+
+    from tgpo_embodied import models
+
+    dtype = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}[cfg.dtype]
+    if cfg.model == "tiny":
+        if resume_from is not None:
+            tokenizer = models.load_tokenizer(resume_from)
+        else:
+            from tgpo_embodied.training.data import tokenizer_corpus
+
+            tokenizer = models.train_tokenizer(tokenizer_corpus(tasks, cfg.tokenizer_tasks), vocab_size=cfg.vocab_size,
+                                               model_max_length=max(cfg.max_length, 4096))
+        overrides = dict(cfg.tiny)
+        overrides.setdefault("max_position_embeddings", max(cfg.max_length, models.TINY_CONFIG[
+            "max_position_embeddings"]))
+        model = models.build_tiny_model(tokenizer, seed=cfg.seed, **overrides)
+        return model, tokenizer, "tiny (Qwen2 architecture from config; tokenizer trained on the training corpus)"
+    try:
+        checkpoint = models.load_model(cfg.model, dtype=dtype)
+    except (models.ModelUnavailable, FileNotFoundError) as err:
+        raise TrainingError(str(err)) from None
+    checkpoint.model.train()
+    return checkpoint.model, checkpoint.tokenizer, cfg.model
+
+
+def _data_seed(data_dir: Path) -> Any:
+    for candidate in (data_dir / ".shards" / "config.json", data_dir / "config.json"):
+        try:
+            return json.loads(candidate.read_text(encoding="utf-8")).get("seed")
+        except (OSError, ValueError, AttributeError):
+            continue
+    return None
+
+
+def plot_losses(losses: list[tuple[int, float]], path: Path, title: str) -> Path | None:
+    if not losses:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot([s for s, _ in losses], [v for _, v in losses], marker="." if len(losses) < 50 else None)
+    ax.set_xlabel("optimiser step")
+    ax.set_ylabel("training loss (completion tokens)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+# ----------------------------------------------------------------------------------------- callbacks
+
+def _callbacks(cfg: SFTRunConfig, tokenizer: Any, stop_after: int | None, sr_checks: list[dict[str, Any]],
+               log_path: Path) -> list[Any]:
+    from transformers import TrainerCallback
+
+    class StopAfter(TrainerCallback):
+        """Stop (as an interruption would) after `stop_after` optimiser steps, saving a checkpoint first."""
+
+        def on_step_end(self, args, state, control, **kwargs):
+            if stop_after is not None and state.global_step >= stop_after:
+                control.should_save = True
+                control.should_training_stop = True
+            return control
+
+    class LiveLog(TrainerCallback):
+        """Keep OUT/log.json current, so an interrupted run still has its curve."""
+
+        def on_log(self, args, state, control, logs=None, **kwargs):
+            if state.is_world_process_zero:
+                log_path.write_text(json.dumps({"log_history": state.log_history, "sr_checks": sr_checks},
+                                               indent=1) + "\n", encoding="utf-8")
+
+    class SRCheck(TrainerCallback):
+        """Every `sr_eval_steps` steps: greedy-decode the first tasks of the eval split, verify, log SR."""
+
+        def __init__(self) -> None:
+            from tgpo_embodied.task import load_tasks
+
+            path = _resolve(Path(cfg.data), cfg.eval_split or "")
+            if not path.is_file():
+                raise TrainingError(f"eval_split {path} does not exist")
+            self.tasks = load_tasks(path)[: cfg.sr_eval_tasks]
+
+        def run(self, model: Any, step: int) -> None:
+            from planner.verifier import Verifier
+            from tgpo_embodied.evaluation import evaluate, summarise
+            from tgpo_embodied.learned_policy import LearnedPolicy
+
+            policy = LearnedPolicy.from_model(model, tokenizer, cfg.name, max_new_tokens=cfg.sr_max_new_tokens)
+            t0 = time.perf_counter()
+            with Verifier() as verifier:
+                records = evaluate(self.tasks, policy, verifier)
+            summary = {c: round(s.sr_mean, 4) for c, s in summarise(records).items()}
+            overall = sum(r.sr for r in records) / len(records) if records else 0.0
+            sr_checks.append({"step": step, "sr": round(overall, 4), "per_category": summary,
+                              "feasible": round(sum(r.s_feas for r in records) / max(len(records), 1), 4),
+                              "tasks": len(records), "seconds": round(time.perf_counter() - t0, 1)})
+
+        def on_step_end(self, args, state, control, model=None, **kwargs):
+            if state.is_world_process_zero and cfg.sr_eval_steps and state.global_step % cfg.sr_eval_steps == 0:
+                self.run(model, state.global_step)
+            return control
+
+        def on_train_end(self, args, state, control, model=None, **kwargs):
+            if state.is_world_process_zero and (not sr_checks or sr_checks[-1]["step"] != state.global_step):
+                self.run(model, state.global_step)
+
+    callbacks: list[Any] = [StopAfter(), LiveLog()]
+    if cfg.eval_split:
+        callbacks.append(SRCheck())
+    return callbacks
+
+
+def sft_arguments(cfg: SFTRunConfig, *, accumulation: int, progress: bool = True) -> Any:
+    """TRL's `SFTConfig` for a run: completion-only loss on pre-tokenised rows, no packing, checkpoints under
+    OUT/checkpoints."""
+    import torch
+    from trl import SFTConfig
+
+    out = Path(cfg.out)
+    return SFTConfig(
+        output_dir=str(out / CHECKPOINTS_DIR),
+        per_device_train_batch_size=cfg.batch_size,
+        gradient_accumulation_steps=accumulation,
+        learning_rate=cfg.lr,
+        num_train_epochs=cfg.epochs,
+        max_steps=cfg.max_steps,
+        lr_scheduler_type=cfg.lr_scheduler,
+        warmup_steps=cfg.warmup_ratio,  # transformers 5: a value < 1 is a ratio of the total steps
+        weight_decay=cfg.weight_decay,
+        max_grad_norm=cfg.max_grad_norm,
+        max_length=cfg.max_length,
+        truncation_mode="keep_start",
+        completion_only_loss=True,
+        packing=False,
+        padding_free=False,
+        seed=cfg.seed,
+        data_seed=cfg.seed,
+        logging_steps=cfg.logging_steps,
+        logging_first_step=True,
+        save_strategy="steps",
+        save_steps=cfg.save_steps,
+        save_total_limit=cfg.save_total_limit,
+        bf16=cfg.dtype == "bf16",
+        fp16=cfg.dtype == "fp16",
+        **({"gradient_checkpointing": True} if cfg.gradient_checkpointing else {}),
+        report_to="none",
+        disable_tqdm=not progress,
+        dataloader_num_workers=cfg.dataloader_workers,
+        dataloader_pin_memory=torch.cuda.is_available(),
+        dataset_num_proc=None,
+        eval_strategy="no",
+    )
+
+
+def make_trainer(model: Any, tokenizer: Any, dataset: Any, args: Any, *, callbacks: list[Any] | None = None) -> Any:
+    """The `SFTTrainer` (with pickle-free checkpoints) over a pre-tokenised dataset; the tokenizer is passed as an
+    object (`processing_class`)."""
+    from trl import SFTTrainer
+
+    from tgpo_embodied.training.state_io import SafeStateMixin
+
+    class Trainer(SafeStateMixin, SFTTrainer):
+        pass
+
+    return Trainer(model=model, args=args, train_dataset=dataset, processing_class=tokenizer, callbacks=callbacks)
+
+
+# ----------------------------------------------------------------------------------------- the run
+
+def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, stop_after: int | None = None,
+            command: str | None = None, log: Callable[[str], None] | None = None) -> SFTResult:
+    """Train `cfg` into `cfg.out`; with `resume`, continue from the last checkpoint there (same data order and RNG
+    as an uninterrupted run). `stop_after` ends the run after that many steps with a checkpoint (an interruption)."""
+    from accelerate import PartialState
+
+    from tgpo_embodied import models
+    from tgpo_embodied.training.data import encode_tasks, to_dataset
+
+    say = log or (lambda m: print(m, file=sys.stderr))
+    cfg.validate()
+    out = Path(cfg.out)
+    resume_from = last_checkpoint(out) if resume else None
+    if resume and resume_from is None:
+        raise TrainingError(f"--resume: no checkpoint under {out / CHECKPOINTS_DIR}")
+    if not resume and last_checkpoint(out) is not None:
+        raise TrainingError(f"{out} already holds checkpoints; pass --resume to continue it or choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    state = PartialState()
+    if cfg.cpu_threads is not None and state.device.type == "cpu":
+        import torch
+
+        torch.set_num_threads(cfg.cpu_threads)
+    accumulation = cfg.accumulation_for(state.num_processes)
+
+    tasks = load_training_tasks(cfg)
+    model, tokenizer, base = build_model_and_tokenizer(cfg, tasks, resume_from)
+    encoded = encode_tasks(tasks, tokenizer, max_length=cfg.max_length, overlong=cfg.overlong)
+    if not encoded.rows:
+        raise TrainingError(f"no usable training examples in {len(tasks)} tasks ({encoded.stats()})")
+    stats = encoded.stats()
+    say(f"sft: {stats['examples']} examples from {stats['tasks']} tasks ({stats['no_reference']} without reference, "
+        f"{stats['overlong_dropped']} dropped and {stats['overlong_truncated']} truncated at {cfg.max_length} "
+        f"tokens; mean {stats['mean_tokens']} tokens, max {stats['max_tokens']}); model {base}, "
+        f"{models.parameter_count(model) / 1e6:.2f} M parameters; batch {cfg.batch_size} x {accumulation} x "
+        f"{state.num_processes} processes")
+    if state.is_main_process:
+        (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n", encoding="utf-8")
+
+    args = sft_arguments(cfg, accumulation=accumulation, progress=progress)
+    sr_checks: list[dict[str, Any]] = []
+    log_path = out / LOG_FILE
+
+    trainer = make_trainer(model, tokenizer, to_dataset(encoded), args,
+                           callbacks=_callbacks(cfg, tokenizer, stop_after, sr_checks, log_path))
+    t0 = time.perf_counter()
+    output = trainer.train(resume_from_checkpoint=str(resume_from) if resume_from else None)
+    wall = time.perf_counter() - t0
+
+    history = trainer.state.log_history
+    losses = [(int(h["step"]), float(h["loss"])) for h in history if "loss" in h and "step" in h]
+    seen_tokens = next((h["num_tokens"] for h in reversed(history) if "num_tokens" in h), None)
+    metrics = output.metrics
+    start_step = int(resume_from.name.split("-")[-1]) if resume_from else 0
+    done_steps = trainer.state.global_step - start_step
+    examples_done = done_steps * cfg.batch_size * accumulation * state.num_processes
+    throughput = {"train_runtime_s": round(float(metrics.get("train_runtime", wall)), 2),
+                  "steps_this_run": done_steps,
+                  "examples_per_s": round(examples_done / wall, 3) if wall else 0.0,
+                  "tokens_per_s": round(examples_done * stats["mean_tokens"] / wall, 1) if wall else 0.0,
+                  "seen_tokens": float(seen_tokens) if seen_tokens is not None else math.nan}
+    steps_per_epoch = math.ceil(len(encoded.rows) / (cfg.batch_size * accumulation * state.num_processes))
+    final = out / FINAL_DIR
+    if trainer.is_world_process_zero():
+        unwrapped = trainer.accelerator.unwrap_model(trainer.model)
+        card = {
+            "name": cfg.name, "tier": cfg.model if cfg.model in ("tiny", "smollm2-135m") else "path",
+            "base_model": base, "stage": "sft",
+            "command": command or " ".join(sys.argv),
+            "data": str(cfg.data), "data_seed": _data_seed(Path(cfg.data)), "train_seed": cfg.seed,
+            "config": cfg.to_dict(), "data_stats": stats,
+            "training": {"steps": trainer.state.global_step, "steps_per_epoch": steps_per_epoch,
+                         "epochs_done": round(trainer.state.epoch or 0.0, 3),
+                         "final_loss": losses[-1][1] if losses else None,
+                         "train_loss": metrics.get("train_loss"), "throughput": throughput,
+                         "resumed_from": str(resume_from) if resume_from else None},
+            "sr_checks": sr_checks,
+            "measured_results": "to fill: tgpo eval --policy-path <this dir> --tasks test-easy test-complex "
+                                "test-abstract (SR per category)",
+        }
+        models.save_checkpoint(unwrapped, tokenizer, final, card)
+        log_path.write_text(json.dumps({"log_history": history, "sr_checks": sr_checks, "data": stats,
+                                        "throughput": throughput, "config": cfg.to_dict()}, indent=1) + "\n",
+                            encoding="utf-8")
+        plot_losses(losses, out / PLOT_FILE, f"SFT {cfg.name}: {stats['examples']} examples")
+    state.wait_for_everyone()
+    return SFTResult(out=out, final=final, steps=trainer.state.global_step, train_loss=metrics.get("train_loss"),
+                     losses=losses, data=stats, throughput=throughput, sr_checks=sr_checks,
+                     resumed_from=str(resume_from) if resume_from else None)
+
+
+__all__ = ["CHECKPOINTS_DIR", "FINAL_DIR", "LOG_FILE", "PLOT_FILE", "ConfigError", "SFTResult", "TrainingError",
+           "build_model_and_tokenizer", "last_checkpoint", "load_training_tasks", "make_trainer", "plot_losses",
+           "run_sft",
+           "sft_arguments"]
