@@ -188,7 +188,7 @@ OBJECTS: dict[str, TypeSpec] = {
     "clock": _obj(0.2, 0.08, 0.2), "alarm_clock": _obj(0.12, 0.07, 0.1), "photo_frame": _obj(0.15, 0.03, 0.2),
     "picture_frame": _obj(0.15, 0.03, 0.2), "picture": _obj(0.3, 0.03, 0.4), "board_game": _obj(0.4, 0.27, 0.07),
     "puzzle": _obj(0.3, 0.22, 0.06), "toy": _obj(0.15, 0.1, 0.1), "toy_car": _obj(0.15, 0.07, 0.06),
-    "ball": _obj(0.22, 0.22, 0.22), "sports_ball": _obj(0.22, 0.22, 0.22),
+    "ball": _obj(0.22, 0.22, 0.22), "sports_ball": _obj(0.22, 0.22, 0.22), "tennis_ball": _obj(0.07, 0.07, 0.07),
     # lamps and decor
     "lamp": _obj(0.25, 0.25, 0.45, cyl=True), "desk_lamp": _obj(0.2, 0.2, 0.4, cyl=True),
     "table_lamp": _obj(0.25, 0.25, 0.45, cyl=True), "reading_lamp": _obj(0.2, 0.2, 0.4, cyl=True),

@@ -107,6 +107,8 @@ STEP = 0.05
 ROBOT_RADIUS = 0.35     # clearance radius used for spawn points
 REACH_M = 0.5           # furniture packing keeps an object's centre this near an accessible edge where it can
 PLACE_MARGIN = 0.25     # at most this free strip is left between an accessible edge and the first row
+COMPACT_MAX_D = 0.75    # an object grown for a reserve stays this shallow if a width up to MAX_CAVITY_W allows:
+                        # from a table's edge the arm reaches over a box's rim about half that far in
 RESERVE_PAD = 0.08      # a reserved footprint's slack: the place skills' clearance, spot grid and wall margin
 RESERVE_PREFIX = "\0reserve:"   # packing key of a reserved object's free space (never an entity name)
 
@@ -236,7 +238,10 @@ def _fit(items: list[tuple[str, float, float]], width: float, depth: float, cap:
     out from the accessible edges inward (`_edge_layout`), so that the shallow, small
     things lie nearest where the arm comes from. With `compact` (an object grown for a
     reserve) the width up to `cap` whose packing has the shortest longer side is taken
-    instead, so the object stays about square (and within reach, and small in the hand).
+    instead, so the object stays about square (and within reach, and small in the hand),
+    but no deeper than `COMPACT_MAX_D` where a wider one is not (else as shallow as the
+    widths allow): the arm reaches over the rim of an open box from its front or its back,
+    not into the middle of a deep one.
     """
     if edges:
         hs = heights or {}
@@ -249,7 +254,8 @@ def _fit(items: list[tuple[str, float, float]], width: float, depth: float, cap:
     while True:
         packed, need_d, used_w = _shelf(items, w)
         if compact:
-            key = (round(max(w, depth, need_d), 9), round(w * max(depth, need_d), 9))
+            deep = max(depth, need_d)
+            key = (round(max(0.0, deep - COMPACT_MAX_D), 9), round(max(w, deep), 9), round(w * deep, 9))
             best = (key, w) if best is None or key < best[0] else best
         if need_d <= depth + 1e-9 or w >= max(cap, width) - 1e-9:
             break

@@ -27,6 +27,9 @@ hand may be turned to stand squared to the surface's edges, which can free a spo
 whose lift fails at the edge of the arm's reach puts the object back and retries from
 closer. Placing into (or picking from) a cavity the arm cannot reach drives the base the
 same way into the band straight in front of the opening (`_front_band`), then reaches in.
+Reaching into an object container (a toy box on a table) the arm and the held object must
+not sink into the container or what is in it (`_container_obstacles`): those are dynamic
+bodies the arm's static-body check does not see, and the arm would shove them aside.
 """
 
 from __future__ import annotations
@@ -63,6 +66,10 @@ INNER_LIFT_M = 0.01
 #: Gap between a placed object's bottom and the surface when it is released.
 PLACE_DROP_M = 0.01
 SPOT_STEP_M = 0.05
+#: A pick whose hand reaches a flat object only tilted more than this from top-down first tries from closer...
+GRASP_TILT_DEG = 20.0
+#: ... when the object is flat: no taller than this fraction of its smaller footprint side (a board game, a tray).
+FLAT_RATIO = 0.5
 #: A held object tilted more than this from its planned upright pose is turned upright to be placed.
 UPRIGHT_TOL_DEG = 10.0
 SPOT_CLEARANCE_M = 0.01
@@ -192,7 +199,10 @@ def pick_from_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str)
     When the arm cannot reach it from where the base stopped, or reaches it only at the
     edge of its reach, where the lift then fails (the object is released where it stood,
     unmoved), the base moves closer (collision-checked, as for placing) and the whole
-    reach-grasp-lift is tried again; the agent stays "at" `obj`.
+    reach-grasp-lift is tried again; the agent stays "at" `obj`. A flat object the hand
+    reaches only steeply tilted is first grasped top-down from closer, if it can be (held
+    at that tilt it could only be put down flat with the hand so tilted, which does not get
+    over the rim of a box); else from the first pose with any hand, as before.
     """
     robot = ctx.robot
     fail = _ready_to_pick(ctx, obj, surface)
@@ -200,7 +210,16 @@ def pick_from_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str)
         return fail
     lo, hi = _aabb(ctx, obj)
     top = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.01)
+    start = robot.pose()
     why = _reach_grasp_lift(ctx, obj, top)
+    if why is not None and why[0] == "tilted":
+        # a top-down grasp from closer first: an object grasped at a tilt must be held at that tilt to be put
+        # down upright, and a steeply tilted hand does not get over a box's rim; else back, and any hand
+        for stop in APPROACH_STOPS:
+            if _approach_spots(ctx, surface, [top[:2]], stop) and _reach_grasp_lift(ctx, obj, top) is None:
+                return SkillResult(True, "")
+        _line_clear_move(ctx, *start)
+        why = _reach_grasp_lift(ctx, obj, top, top_down=False)
     if why is not None:
         # from a closer base pose, as placing does: the navigation stop is chosen for the support, not the
         # object, and a grasp at the edge of the arm's reach may leave no room for the lift
@@ -208,7 +227,7 @@ def pick_from_surface(ctx: ExecutionContext, agent: str, obj: str, surface: str)
             if not _approach_spots(ctx, surface, [top[:2]], stop):
                 why = why if why[0] != "reach" else ("reach", robot.last_reason or why[1])
                 continue
-            again = _reach_grasp_lift(ctx, obj, top)
+            again = _reach_grasp_lift(ctx, obj, top, top_down=False)
             if again is None:
                 break
             why = again
@@ -233,15 +252,24 @@ def contents(ctx: ExecutionContext, obj: str) -> list[str]:
     return out
 
 
-def _reach_grasp_lift(ctx: ExecutionContext, obj: str, top: tuple[float, float, float]) -> tuple[str, str] | None:
+def _reach_grasp_lift(ctx: ExecutionContext, obj: str, top: tuple[float, float, float],
+                      top_down: bool = True) -> tuple[str, str] | None:
     """From the base's pose: reach `top` (the top of `obj`), grasp, lift; None on success, else (step, reason).
 
-    A failed grasp or lift leaves the hand empty and the arm stowed, `obj` where it was
-    (the lift that failed left the arm, and so the object, unmoved).
+    With `top_down`, a reach to a flat object (`_flat`) that gets there only with a
+    tilted hand is undone and reported as step "tilted" (the caller may grasp from closer
+    first): a board game held at 60 degrees has to be held so to be put down flat, and
+    that hand does not get over a box's rim (a bottle grasped from the side is fine). A failed grasp or
+    lift leaves the hand empty and the arm stowed, `obj` where it was (the lift that
+    failed left the arm, and so the object, unmoved).
     """
     robot = ctx.robot
     if not robot.reach(top):
         return "reach", robot.last_reason
+    if top_down and _flat(ctx, obj) and _hand_tilt_deg(ctx) > GRASP_TILT_DEG:
+        reason = f"{obj} reached only with the hand {_hand_tilt_deg(ctx):.0f} deg from top-down"
+        robot.stow()
+        return "tilted", reason
     err = robot.grasp(obj)
     if err is not None:
         robot.stow()
@@ -255,6 +283,18 @@ def _reach_grasp_lift(ctx: ExecutionContext, obj: str, top: tuple[float, float, 
         robot.stow()
         return "lift", reason
     return None
+
+
+def _flat(ctx: ExecutionContext, obj: str) -> bool:
+    """Whether `obj` (as planned) is flat: its height at most FLAT_RATIO of its smaller footprint side."""
+    plan = ctx.world.layout.objects.get(obj)
+    return plan is not None and plan.body.hz <= FLAT_RATIO * min(plan.body.hx, plan.body.hy)
+
+
+def _hand_tilt_deg(ctx: ExecutionContext) -> float:
+    """How far the hand's approach axis leans from pointing straight down."""
+    _, orn = ctx.robot._ee_pose()
+    return math.degrees(math.acos(max(-1.0, min(1.0, -p.getMatrixFromQuaternion(orn)[8]))))
 
 
 def free_spots(ctx: ExecutionContext, obj: str, surface: str,
@@ -727,22 +767,69 @@ def _front_poses(ctx: ExecutionContext, r: str, point: tuple[float, float]) -> l
     return out
 
 
+#: Whether `_container_obstacles` is in force; `_clear_of_container_first` turns it off for its second try.
+_KEEP_CLEAR = [True]
+
+
+def _clear_of_container_first(ctx: ExecutionContext, r: str, attempt: Callable[[], SkillResult],
+                              held: str | None) -> SkillResult:
+    """Run `attempt` with the arm kept clear of the object container `r` (`_container_obstacles`); if that fails,
+    once more without (the arm may then press into the container, and physics pushes it, as before).
+    The second try runs only while the hand holds `held` as before (a failed place still
+    holds its object, a failed pick still has an empty hand).
+
+    Reaching over the rim is what a careful arm does and what keeps a toy box in place; but a
+    sack on the floor or a bowl beside the base may leave no pose clear of the rim, and a rim
+    pushed aside a few centimetres still leaves the action physically done.
+    """
+    res = attempt()
+    if res.ok or r not in ctx.world.layout.objects or not _KEEP_CLEAR[0] or ctx.robot.held != held:
+        return res
+    _KEEP_CLEAR[0] = False
+    try:
+        again = attempt()
+    finally:
+        _KEEP_CLEAR[0] = True
+    return again if again.ok else res
+
+
+def _container_obstacles(ctx: ExecutionContext, r: str, exclude: str | None = None) -> list[int]:
+    """What the arm must not sink into when it reaches into the object container `r` (none for furniture).
+
+    An open-topped container is a dynamic body, and so is what lies in it: the arm's
+    static-body check does not see them, and an arm through a toy box's wall would shove
+    the box, and everything in it, across the table. `exclude` (the object to grasp) and
+    the held object are left out.
+    """
+    world = ctx.world
+    if not _KEEP_CLEAR[0] or r not in world.layout.objects or r not in world.bodies:
+        return []
+    out = [world.bodies[r]]
+    for name in world.layout.objects:
+        if name not in (r, exclude, ctx.robot.held) and name in world.bodies and inside_cavity(ctx, name, r):
+            out.append(world.bodies[name])
+    return out
+
+
 def _reach_in(ctx: ExecutionContext, r: str, target: tuple[float, float, float],
-              orientation: tuple[float, float, float, float] | None = None) -> bool:
+              orientation: tuple[float, float, float, float] | None = None, exclude: str | None = None) -> bool:
     """Reach `target` inside `r`: from where the base is, else from a base pose in front of the opening.
 
-    With `orientation`, the hand must arrive in it (placing an object upright).
+    With `orientation`, the hand must arrive in it (placing an object upright). Into an
+    object container, the arm and the held object must not sink into it or its other
+    contents (`_container_obstacles`; `exclude` is the object to be grasped).
     """
     robot = ctx.robot
     tol = 0.03 if orientation is None else 0.01
-    if robot.reach(target, tol, orientation):
+    avoid = _container_obstacles(ctx, r, exclude)
+    if robot.reach(target, tol, orientation, avoid):
         return True
     last = robot.last_reason
     start = robot.pose()
     for pose in _front_poses(ctx, r, target[:2]):
         if not _line_clear_move(ctx, *pose):
             continue
-        if robot.reach(target, tol, orientation):
+        if robot.reach(target, tol, orientation, avoid):
             return True
         last = robot.last_reason
         _line_clear_move(ctx, *start)
@@ -770,8 +857,13 @@ def pick_from_receptacle(ctx: ExecutionContext, agent: str, obj: str, r: str) ->
     """Reach `obj` on `r`'s cavity floor (from the open front when needed), grasp it, lift it and pull it out.
 
     `r` must be open: its door past half its open angle (`World.is_open`), or, with no
-    door, `is_open` true in the state store when it `can_be_opened`.
+    door, `is_open` true in the state store when it `can_be_opened`. From an object
+    container, a reach clear of its rim is tried first (`_clear_of_container_first`).
     """
+    return _clear_of_container_first(ctx, r, lambda: _pick_from_receptacle(ctx, obj, r), None)
+
+
+def _pick_from_receptacle(ctx: ExecutionContext, obj: str, r: str) -> SkillResult:
     robot = ctx.robot
     fail = _ready_to_pick(ctx, obj, r)
     if fail is not None:
@@ -784,13 +876,13 @@ def pick_from_receptacle(ctx: ExecutionContext, agent: str, obj: str, r: str) ->
     lo, hi = _aabb(ctx, obj)
     top = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.01)
     start = robot.pose()
-    if not _reach_in(ctx, r, top):
+    if not _reach_in(ctx, r, top, exclude=obj):
         last = robot.last_reason
         # as placing inside does: into the band in front of the opening, within reach of the object
         for keep, stop in _cavity_approaches(ctx, r):
             if _approach_spots(ctx, r, [top[:2]], stop, keep):
                 start = robot.pose()
-                if _reach_in(ctx, r, top):
+                if _reach_in(ctx, r, top, exclude=obj):
                     break
             last = f"{last}; {robot.last_reason}"
         else:
@@ -821,8 +913,9 @@ def cavity_free_spots(ctx: ExecutionContext, obj: str, r: str, half: tuple[float
     The footprint is the held object's current AABB (as it hangs), or the half extents
     `half` (x, y) of the object as it will stand; it keeps CAVITY_SIDE_M off the cavity
     walls, and the object must fit under the cavity's top. Spots nearest the
-    opening come first (a furniture cavity is reached through its front), then nearest the
-    robot. With `near`, only spots within NEXT_TO_M of `near` count, nearest it first.
+    opening come first (a furniture cavity is reached through its front), then those snug
+    against a side wall or a neighbour (so the free width left stays in one piece), then
+    nearest the robot. With `near`, only spots within NEXT_TO_M of `near` count, nearest it first.
     """
     cav = _cavity_now(ctx, r)
     if cav is None:
@@ -848,8 +941,27 @@ def cavity_free_spots(ctx: ExecutionContext, obj: str, r: str, half: tuple[float
     facing = _facing(ctx, r)
     if facing is None:
         spots.sort(key=lambda s: math.hypot(s[0] - rx, s[1] - ry))
-    else:   # depth behind the front face, in SPOT_STEP_M bands; within a band nearest the robot
+    else:   # depth behind the front face, in SPOT_STEP_M bands; then snug against a side wall or a neighbour
+        # (a box put in the middle of a fridge leaves two gaps, neither wide enough for the next box); then
+        # nearest the robot
+        along = (abs(facing[1]) >= abs(facing[0]))     # the opening's width runs along x
+        wall_lo, wall_hi = (cav.x - cx, cav.x + cx) if along else (cav.y - cy, cav.y + cy)
+
+        def side_gap(s: tuple[float, float]) -> float:
+            c, h = (s[0], hx) if along else (s[1], hy)
+            o, oh = (s[1], hy) if along else (s[0], hx)
+            lo_edge, hi_edge = wall_lo, wall_hi
+            for a, b in others:
+                (alo, ahi), (blo, bhi) = ((a[0], b[0]), (a[1], b[1])) if along else ((a[1], b[1]), (a[0], b[0]))
+                if blo < o + oh and bhi > o - oh:      # beside the spot, in its depth band
+                    if ahi <= c - h + 1e-9:
+                        lo_edge = max(lo_edge, ahi)
+                    elif alo >= c + h - 1e-9:
+                        hi_edge = min(hi_edge, alo)
+            return min(c - h - lo_edge, hi_edge - c - h)
+
         spots.sort(key=lambda s: (round(-((s[0] - cav.x) * facing[0] + (s[1] - cav.y) * facing[1]) / SPOT_STEP_M),
+                                  math.floor(max(0.0, side_gap(s) - CAVITY_SIDE_M) / SPOT_STEP_M),
                                   math.hypot(s[0] - rx, s[1] - ry)))
     if near is not None:
         ref = _aabb(ctx, near)
@@ -970,7 +1082,7 @@ def place_in_receptacle(ctx: ExecutionContext, agent: str, obj: str, r: str) -> 
     fail = _in_reach(ctx, r) or _receptacle_ready(ctx, r)
     if fail is not None:
         return fail
-    return _place_inside(ctx, obj, r)
+    return _clear_of_container_first(ctx, r, lambda: _place_inside(ctx, obj, r), obj)
 
 
 def place_next_to_inside(ctx: ExecutionContext, agent: str, obj: str, ref: str, r: str) -> SkillResult:
@@ -987,7 +1099,7 @@ def place_next_to_inside(ctx: ExecutionContext, agent: str, obj: str, ref: str, 
         return fail
     if not any(lk.parent == r and lk.child == ref and lk.kind == "in" for lk in extract_scene_graph(world).links):
         return SkillResult(False, f"{ref} is not in {r}")
-    res = _place_inside(ctx, obj, r, near=ref)
+    res = _clear_of_container_first(ctx, r, lambda: _place_inside(ctx, obj, r, near=ref), obj)
     if not res.ok:
         return res
     gap = footprint_gap(_aabb(ctx, obj), _aabb(ctx, ref))

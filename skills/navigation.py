@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from scenes.geometry import Box, DoorPlan, RoomPlan
+from scenes.world import box_contains
 from skills.robot import BASE_HEIGHT, Robot, body_aabb, link_aabbs, static_bodies
 
 if TYPE_CHECKING:
@@ -321,28 +322,33 @@ FRONT_NEAR = 0.38
 FRONT_FAR = (0.5, 0.65)     # the nearer band first: A* stops at the first goal cell, the band's far edge
 #: How far to either side of the object the front band reaches (clipped to the cavity's width).
 FRONT_SIDE = 0.45
+#: An object counts as inside a cavity (for `front_region`) when its AABB centre lies within this of it.
+FRONT_CAVITY_MARGIN = 0.02
 
 
 def front_region(world: World, name: str, far: float = FRONT_FAR[-1]) -> tuple[Box, XY] | None:
     """For an object inside a furniture cavity: the floor band in front of the opening, and the object's (x, y).
 
-    None for anything else. A robot that stops anywhere within 0.8 m of an object in a
-    fridge may stand beside the carcass, where the arm would have to reach through a side
-    panel; this band lies straight in front of the opening, centred on the object laterally
-    (the door's swing is left to the occupancy grid). Layout yaws are 0 or pi.
+    The object's current pose decides (its AABB centre inside a furniture cavity), not
+    the layout's initial placement: a cabbage taken out of the fridge and put on the stove
+    gets no band in front of the fridge. None for anything else. A robot that stops
+    anywhere within 0.8 m of an object in a fridge may stand beside the carcass, where the
+    arm would have to reach through a side panel; this band lies straight in front of the
+    opening, centred on the object laterally (the door's swing is left to the occupancy
+    grid). Layout yaws are 0 or pi.
     """
-    plan = world.layout.objects.get(name)
-    while plan is not None and plan.parent in world.layout.objects:
-        plan = world.layout.objects[plan.parent]
-    if plan is None or plan.relation != "in" or name not in world.bodies:
+    if name not in world.layout.objects or name not in world.bodies:
         return None
-    furn = world.layout.furniture.get(plan.parent)
+    # where the object is *now* (a skill may have taken it out of the fridge it started in): the furniture
+    # cavity that holds its AABB centre, not the layout's initial parent
+    lo, hi = body_aabb(world.client, world.bodies[name])
+    ox, oy, oz = ((a + b) / 2 for a, b in zip(lo, hi, strict=True))
+    furn = next((f for f in world.layout.furniture.values()
+                 if f.cavity is not None and box_contains(f.cavity, ox, oy, oz, FRONT_CAVITY_MARGIN)), None)
     if furn is None or furn.cavity is None:
         return None
     b, cav = furn.body, furn.cavity
     back = 1.0 if cav.y < b.y else -1.0     # +1: the opening faces -y (the cavity is shifted off the front panel)
-    lo, hi = body_aabb(world.client, world.bodies[name])
-    ox, oy = (lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2
     xa, xb = max(ox - FRONT_SIDE, cav.x - cav.hx), min(ox + FRONT_SIDE, cav.x + cav.hx)
     front = b.y - back * b.hy
     ya, yb = sorted((front - back * FRONT_NEAR, front - back * far))

@@ -54,6 +54,9 @@ CARRY_Z = 1.1
 BASE_MARGIN = 0.02
 #: Arm links and a held object may touch static bodies (a hand on a table top) but not sink into them.
 ARM_PENETRATION_TOL = 0.01
+#: `reach`'s obstacles (dynamic bodies: a box the arm reaches into) may be pressed this far, and nudged a little
+#: when the world steps, but no further: an arm through a box's wall would shove the box and all in it aside.
+OBSTACLE_PENETRATION_TOL = 0.03
 GRASP_DISTANCE = 0.05
 #: Beyond this from the shoulder the Panda cannot reach; saves an IK call for hopeless targets.
 MAX_REACH = 1.0
@@ -230,18 +233,17 @@ class Robot:
         """What the robot (base, arm, held object) collides with now, or None."""
         return self._collision(self._statics())
 
-    def _collision(self, statics: list[int]) -> str | None:
+    def _collision(self, statics: list[int], tolerance: float = ARM_PENETRATION_TOL) -> str | None:
         """The first static body the robot hits, described; None when clear.
 
         The base must keep `BASE_MARGIN` clear; the arm and a held object may touch but
-        not penetrate. Candidates are pre-filtered by AABB, which keeps a check cheap in a
+        not penetrate (by more than `tolerance`). Candidates are pre-filtered by AABB, which keeps a check cheap in a
         house with hundreds of bodies.
         """
         cid = self.client
-        parts: list[tuple[int, float, str]] = [(self.base, BASE_MARGIN, "base"),
-                                               (self.arm, -ARM_PENETRATION_TOL, "arm")]
+        parts: list[tuple[int, float, str]] = [(self.base, BASE_MARGIN, "base"), (self.arm, -tolerance, "arm")]
         if self.held is not None:
-            parts.append((self.world.bodies[self.held], -ARM_PENETRATION_TOL, self.held))
+            parts.append((self.world.bodies[self.held], -tolerance, self.held))
         for body, margin, label in parts:
             box = body_aabb(cid, body)
             for s in statics:
@@ -318,13 +320,15 @@ class Robot:
         return q
 
     def reach(self, target_xyz: Sequence[float], tolerance: float = 0.03,
-              orientation: Quat | None = None) -> bool:
+              orientation: Quat | None = None, obstacles: Sequence[int] = ()) -> bool:
         """Move the end effector to `target_xyz`; False (arm unchanged) when it cannot get within `tolerance`.
 
         Without `orientation`, a top-down hand is tried first (what a pick wants), then any
         orientation; with it, only that hand orientation counts (within 3°), which is what
         placing an object upright needs. The result is checked on the simulated arm, and a
-        final pose that sinks the arm or a held object into a static body is refused too.
+        final pose that sinks the arm or a held object into a static body is refused too, and
+        so is one that sinks them into one of `obstacles` (dynamic bodies such as an
+        open-topped container on a table, which the arm would otherwise shove aside unseen).
         `last_reason` says why it failed.
         """
         target = (float(target_xyz[0]), float(target_xyz[1]), float(target_xyz[2]))
@@ -335,7 +339,9 @@ class Robot:
             return False
         self._refresh_collisions()
         start = self.joints()
+        held = self.world.bodies[self.held] if self.held is not None else None
         statics = self._statics()
+        movable = [b for b in obstacles if b != held and b not in self._riders]
         down = p.getQuaternionFromEuler((math.pi, 0.0, yaw))
         best = math.inf
         for orn in ((orientation,) if orientation is not None else (down, None)):
@@ -344,7 +350,7 @@ class Robot:
             err = math.dist(self.ee_position(), target)
             best = min(best, err)
             if err <= tolerance and (orientation is None or _angle(self._ee_pose()[1], orientation) < MAX_TWIST):
-                reason = self._collision(statics)
+                reason = self._collision(statics) or self._collision(movable, OBSTACLE_PENETRATION_TOL)
                 if reason is None:
                     self.last_reason = ""
                     return True

@@ -502,3 +502,25 @@ def test_a_floor_is_a_low_free_slab_with_room_to_spare():
     used = sum(4 * o.body.hx * o.body.hy for o in kids)
     assert 4 * fl.body.hx * fl.body.hy > used + FLOOR_SPARE_W * 2 * fl.body.hy - TOL   # generous, not packed full
     assert not any("'floor' not in catalog" in line for line in lay.report)
+
+
+def test_a_box_grown_for_a_reserve_stays_shallow_enough_to_reach_over_its_rim():
+    """Regression (recombined task 4): a toy box grown square (1.04 x 1.10 m) for six toys filled a table's depth,
+    and the arm could not reach over its rim into the middle; it now grows wider, at most COMPACT_MAX_D deep."""
+    from scenes.layout import COMPACT_MAX_D, CONTAINER_T
+
+    g = _reserve_graph()
+    games = [Entity(f"board_game_{i}", "board_game") for i in range(20, 26)]
+    g = SceneGraph(rooms=g.rooms, furnitures=g.furnitures, objects=g.objects + games, agents=g.agents,
+                   links=g.links + [Link("table_3", e.name, "on") for e in games])
+    lay = plan_layout(g, reserve={"box_4": [(e.name, "in") for e in games]})
+    cav = lay.objects["box_4"].cavity
+    assert 2 * cav.hy <= COMPACT_MAX_D + 0.05 < 2 * cav.hx      # six games need 0.76 m in two rows: no deeper
+    assert 2 * lay.objects["box_4"].body.hy <= 2 * cav.hy + 2 * CONTAINER_T + 1e-9
+    bw, bd, _ = lookup("board_game", "object").spec.size
+    assert _free_spots_for(cav, [], [(bw + 0.05, bd + 0.05)] * 6)
+
+
+def test_a_tennis_ball_is_tennis_ball_sized():
+    """The catalog's `ball` is a 0.22 m football; a tennis ball (6.7 cm) made a toy box 0.25 m deep."""
+    assert max(lookup("tennis_ball", "object").spec.size) < 0.1

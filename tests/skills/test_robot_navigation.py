@@ -262,6 +262,28 @@ def test_navigate_to_object_in_fridge_stops_in_front_of_opening(tgpo_demo_dir: P
         assert math.dist(shoulder, pos) <= MAX_REACH
 
 
+def test_front_region_follows_the_object_out_of_the_fridge(tgpo_demo_dir: Path) -> None:
+    """Regression (recombined task 5): a cabbage taken out of the fridge and put on the stove still got the band
+    in front of the fridge (the layout's first parent), so `navigate` to it drove back to the fridge, 3.8 m off."""
+    from skills.navigation import front_region
+
+    with _world(tgpo_demo_dir / "scenes" / "scene_graph_2.json") as world:
+        _open_fridge(world)
+        body, cid = world.bodies["tomatoes_22"], world.client
+        assert front_region(world, "tomatoes_22") is not None
+        room = world.layout.furniture["refrigerator_41"].room
+        table = next(f for f in world.layout.furniture.values() if f.cavity is None and f.room == room)
+        p.resetBasePositionAndOrientation(body, (table.body.x, table.body.y, table.body.top + 0.1), (0, 0, 0, 1),
+                                          physicsClientId=cid)   # set-up: as if a skill had put it there
+        assert front_region(world, "tomatoes_22") is None
+        robot = _spawn(world)
+        result = navigate(world, robot, "tomatoes_22", stop_within=0.8)
+        assert result.ok, result.reason
+        lo, hi = p.getAABB(body, physicsClientId=cid)
+        x, y, _ = robot.pose()
+        assert math.hypot(max(lo[0] - x, 0.0, x - hi[0]), max(lo[1] - y, 0.0, y - hi[1])) <= 0.8 + 1e-6
+
+
 def test_door_swing_distance_quarter_disc() -> None:
     from scenes.geometry import DoorPlan
     from skills.navigation import door_swing_distance

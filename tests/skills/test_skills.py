@@ -567,3 +567,92 @@ def test_a_picked_container_carries_its_contents_along() -> None:
         assert not bad, bad
         assert inside_cavity(ctx, "apple_20", "fruit_bowl_19") and in_contact(ctx, "fruit_bowl_19", "coffee_table_9")
         assert ctx.robot.riders == [] and ("item_in_receptacle", "apple_20", "fruit_bowl_19") in observe(ctx).atoms
+
+
+# ---------------------------------------------------------------------- reserve_from_goal
+def test_reserve_drops_any_of_members_the_goal_itself_rules_out() -> None:
+    """Regression (recombined task 7): "keyboard next to monitor on the notebook" reserved room for the monitor and
+    keyboard on the notebook although the goal puts both on the desk; the notebook, and the folder under it, grew
+    to 0.79 x 0.61 m, and no spot of the desk next to the mouse could take the folder."""
+    from skills.house import reserve_from_goal
+    from tgpo_embodied.behavior.tasks import named_task
+
+    task = named_task("recombined:7")
+    reserve = reserve_from_goal(task.goal, task.scene)
+    assert reserve["notebook_1"] == [("pen_1", "on")]
+    assert reserve["folder_1"] == [("notebook_1", "on")]
+    assert "swivel_chair_1" not in reserve      # folder next to the mouse there would need the mouse there too
+    assert {o for o, _ in reserve["desk_1"]} == {"monitor_1", "keyboard_1", "mouse_1", "folder_1"}
+
+
+def test_reserve_puts_heated_things_on_the_heating_devices() -> None:
+    """Regression (recombined task 8): `is_heated` goals reserved nothing, and eight bacons and hotdogs did not fit on
+    the reachable front strip of a 0.6 m oven top; every heating device now has room for them (an any-of)."""
+    from skills.house import reserve_from_goal
+    from tgpo_embodied.behavior.tasks import named_task
+
+    task = named_task("recombined:8")
+    reserve = reserve_from_goal(task.goal, task.scene)
+    heated = {f"bacon_{i}" for i in range(1, 7)} | {"hotdog_1", "hotdog_2"}
+    for device in ("oven_1", "stove_1"):
+        assert {o for o, _ in reserve[device]} == heated
+    assert reserve_from_goal(task.goal) == {}     # without a graph there are no devices to put them on
+
+
+def test_cavity_spots_pack_against_a_side_not_in_the_middle(ctx: ExecutionContext) -> None:
+    """Regression (recombined task 10): the first tupperware went into the middle of the fridge (the spot nearest the
+    robot), leaving 0.29 m and 0.19 m either side, and the second one (0.26 m) fitted in neither; the front band's
+    spots snug against a side wall or a neighbour now come first."""
+    from skills.library import CAVITY_SIDE_M, SPOT_STEP_M, _aabb, _cavity_now, _facing, cavity_free_spots
+
+    cav, facing = _cavity_now(ctx, "refrigerator_5"), _facing(ctx, "refrigerator_5")
+    assert cav is not None and facing is not None
+    # the robot straight in front of the middle of the opening: the nearest spot is the middle one
+    assert ctx.robot.set_base(cav.x + facing[0] * (cav.hy + 0.8), cav.y + facing[1] * (cav.hy + 0.8), 0.0)
+    spots = cavity_free_spots(ctx, "mug_12", "refrigerator_5")
+    assert spots
+    lo, hi = _aabb(ctx, "mug_12")
+    hx, hy = (hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2
+    x, y = spots[0]
+    edges = [cav.x - cav.hx, cav.x + cav.hx]
+    edges += [e for a, b in (_aabb(ctx, n) for n in ("milk_carton_14",))
+              if a[1] < y + hy and b[1] > y - hy for e in (a[0], b[0])]
+    gap = min(abs(x - hx - e) if e <= x else abs(e - x - hx) for e in edges)
+    assert gap <= CAVITY_SIDE_M + SPOT_STEP_M + 0.02, (spots[:3], cav)
+
+
+def test_reach_refuses_to_sink_the_arm_into_a_given_dynamic_obstacle(ctx: ExecutionContext) -> None:
+    """Regression (recombined task 4): the arm's check saw only static bodies, so reaching into a toy box on a table
+    put the forearm 10 cm through its wall and the box, and the toys in it, were shoved aside when the world stepped.
+    `reach(obstacles=...)` (what `_reach_in` passes for an object container) refuses such a pose."""
+    go(ctx, "mug_12")
+    cid = ctx.world.client
+    lo, hi = p.getAABB(ctx.world.bodies["mug_12"], physicsClientId=cid)
+    target = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.1)
+    shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=(0.1, 0.1, 0.1), physicsClientId=cid)
+    box = p.createMultiBody(1.0, shape, basePosition=target, physicsClientId=cid)    # dynamic: no static obstacle
+    robot = ctx.robot
+    assert not robot.reach(target, obstacles=[box])
+    assert f"body {box}" in robot.last_reason
+    assert robot.reach(target)                     # without it the box is no obstacle to the check
+
+
+def test_an_object_container_is_reached_clear_of_its_rim_first_then_as_before(ctx: ExecutionContext) -> None:
+    """Into an object container the arm first keeps clear of it; only where no such pose exists (a sack on the floor,
+    recombined task 3) the same attempt runs once more without, as before. Furniture cavities are never retried."""
+    from skills import library
+
+    seen: list[bool] = []
+
+    def attempt() -> SkillResult:
+        seen.append(library._KEEP_CLEAR[0])
+        return SkillResult(len(seen) > 1, "first try failed")
+
+    assert library._clear_of_container_first(ctx, "mug_12", attempt, None).ok
+    assert seen == [True, False] and library._KEEP_CLEAR[0]
+    seen.clear()
+    assert not library._clear_of_container_first(ctx, "refrigerator_5", attempt, None).ok
+    assert seen == [True]
+    seen.clear()
+    assert not library._clear_of_container_first(ctx, "mug_12", attempt, "mug_12").ok   # the hand changed: no retry
+    assert seen == [True]
