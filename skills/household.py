@@ -3,7 +3,7 @@
 Why most of these only touch the state store: liquids, dirt and light are not modelled by
 the physics, so `is_filled`, `is_clean` and `is_light_on` live in `World.states`. What the
 physics *can* decide is still checked for real before the store changes: the base within
-`library.MANIP_RANGE` of the target's AABB, what the hand holds (`Robot.held`, the grasp
+`geometry_helpers.MANIP_RANGE` of the target's AABB, what the hand holds (`Robot.held`, the grasp
 constraint) and, for a room, that the base stands inside the room's rectangle. The
 capability flags (`has_faucet`, `can_dispense`, `is_cleaning_tool`, `is_powerable`,
 `can_be_moved`, ...) come from the store, because the scene graph is their only source.
@@ -42,7 +42,8 @@ from scenes.graph import Actor
 from scenes.layout import spawn_point
 from scenes.world import TIME_STEP
 from skills.base import ExecutionContext, SkillResult
-from skills.library import MANIP_RANGE, Skill, _in_reach, _settle, distance_to
+from skills.geometry_helpers import MANIP_RANGE, distance_to, in_reach, settle
+from skills.library import Skill
 from skills.robot import BASE_RADIUS, body_aabb, static_bodies
 
 Vec3 = tuple[float, float, float]
@@ -114,7 +115,7 @@ def _shift(box: AABB, dx: float, dy: float) -> AABB:
 # ---------------------------------------------------------------------- light
 def light_on(ctx: ExecutionContext, agent: str, name: str) -> SkillResult:
     """Light `name`: a powerable lamp only while switched on, an unpowered heating device (a candle) always."""
-    fail = _in_reach(ctx, name)
+    fail = in_reach(ctx, name)
     if fail is not None:
         return fail
     if _flag(ctx, name, "is_powerable"):
@@ -129,7 +130,7 @@ def light_on(ctx: ExecutionContext, agent: str, name: str) -> SkillResult:
 # ---------------------------------------------------------------------- liquids
 def fill_from_faucet(ctx: ExecutionContext, agent: str, container: str, faucet: str) -> SkillResult:
     """Fill the held `container` at `faucet` (anything with has_faucet, within reach)."""
-    fail = _first_failure(_holding(ctx, container), _container(ctx, container), _in_reach(ctx, faucet))
+    fail = _first_failure(_holding(ctx, container), _container(ctx, container), in_reach(ctx, faucet))
     if fail is not None:
         return fail
     if not _flag(ctx, faucet, "has_faucet"):
@@ -142,7 +143,7 @@ def dispense_from_device(ctx: ExecutionContext, agent: str, device: str, contain
     """Fill the held `container` from `device` (can_dispense; a powerable one must be on)."""
     if device == container:
         return SkillResult(False, f"{device} cannot dispense into itself")
-    fail = _first_failure(_holding(ctx, container), _container(ctx, container), _in_reach(ctx, device))
+    fail = _first_failure(_holding(ctx, container), _container(ctx, container), in_reach(ctx, device))
     if fail is not None:
         return fail
     if not _flag(ctx, device, "can_dispense"):
@@ -166,7 +167,7 @@ def pour_into(ctx: ExecutionContext, agent: str, container: str, target: str) ->
     """Pour the held, filled `container` into `target` (within reach): the liquid moves over."""
     if container == target:
         return SkillResult(False, f"cannot pour {container} into itself")
-    fail = _first_failure(_filled_in_hand(ctx, container), _in_reach(ctx, target))
+    fail = _first_failure(_filled_in_hand(ctx, container), in_reach(ctx, target))
     if fail is not None:
         return fail
     _states(ctx, container)["is_filled"] = False
@@ -176,7 +177,7 @@ def pour_into(ctx: ExecutionContext, agent: str, container: str, target: str) ->
 
 def pour(ctx: ExecutionContext, agent: str, container: str, sink: str) -> SkillResult:
     """Empty the held, filled `container` into `sink` (anything with has_faucet, within reach)."""
-    fail = _first_failure(_filled_in_hand(ctx, container), _in_reach(ctx, sink))
+    fail = _first_failure(_filled_in_hand(ctx, container), in_reach(ctx, sink))
     if fail is not None:
         return fail
     if not _flag(ctx, sink, "has_faucet"):
@@ -190,7 +191,7 @@ def fill_device_with_water(ctx: ExecutionContext, agent: str, device: str) -> Sk
     held = ctx.robot.held
     if held is None:
         return SkillResult(False, "holding nothing to fill from")
-    fail = _first_failure(_filled_in_hand(ctx, held), _in_reach(ctx, device))
+    fail = _first_failure(_filled_in_hand(ctx, held), in_reach(ctx, device))
     if fail is not None:
         return fail
     if not _flag(ctx, device, "is_powerable"):
@@ -212,7 +213,7 @@ def _tool_in_hand(ctx: ExecutionContext, tool: str) -> SkillResult | None:
 
 def clean_item_with_faucet(ctx: ExecutionContext, agent: str, obj: str, faucet: str) -> SkillResult:
     """Wash the held `obj` under `faucet` (has_faucet, within reach)."""
-    fail = _first_failure(_holding(ctx, obj), _in_reach(ctx, faucet))
+    fail = _first_failure(_holding(ctx, obj), in_reach(ctx, faucet))
     if fail is not None:
         return fail
     if not _flag(ctx, faucet, "has_faucet"):
@@ -225,7 +226,7 @@ def clean_item(ctx: ExecutionContext, agent: str, tool: str, target: str) -> Ski
     """Wipe the object `target` (within reach) with the held cleaning `tool`; water-only items are refused."""
     if tool == target:
         return SkillResult(False, f"{tool} cannot clean itself")
-    fail = _first_failure(_tool_in_hand(ctx, tool), _in_reach(ctx, target))
+    fail = _first_failure(_tool_in_hand(ctx, tool), in_reach(ctx, target))
     if fail is not None:
         return fail
     if target not in ctx.world.layout.objects:
@@ -240,7 +241,7 @@ def clean_furniture(ctx: ExecutionContext, agent: str, tool: str, furniture: str
     """Wipe `furniture` (any thing within reach) with the held cleaning `tool`."""
     if tool == furniture:
         return SkillResult(False, f"{tool} cannot clean itself")
-    fail = _first_failure(_tool_in_hand(ctx, tool), _in_reach(ctx, furniture))
+    fail = _first_failure(_tool_in_hand(ctx, tool), in_reach(ctx, furniture))
     if fail is not None:
         return fail
     _states(ctx, furniture)["is_clean"] = True
@@ -482,7 +483,7 @@ def _move_to_room(ctx: ExecutionContext, name: str, source: str, target: str) ->
         return SkillResult(False, f"{name} is not a piece of furniture or a device")
     if robot.held is not None:
         return SkillResult(False, f"hand is not empty: holding {robot.held}")
-    fail = _in_reach(ctx, name)
+    fail = in_reach(ctx, name)
     if fail is not None:
         return fail
     if not _flag(ctx, name, "can_be_moved"):
@@ -527,7 +528,7 @@ def _move_to_room(ctx: ExecutionContext, name: str, source: str, target: str) ->
     world.layout.furniture[name] = _moved_plan(plan, dx, dy, target)
     if name in world.doors:
         world.doors[name].plan = world.layout.furniture[name].door   # type: ignore[assignment]
-    steps = sum(_settle(ctx, world.bodies[c]) for c in carried[:1])
+    steps = sum(settle(ctx, world.bodies[c]) for c in carried[:1])
     after = set(_carried(ctx, name))
     lost = [c for c in carried if c not in after]
     if lost:

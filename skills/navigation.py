@@ -281,7 +281,7 @@ class NavResult:
     poses: list[tuple[float, float, float]] = field(default_factory=list)   # every base pose taken
 
 
-def _room(world: World, name: str) -> RoomPlan | None:
+def room_named(world: World, name: str) -> RoomPlan | None:
     return next((r for r in world.layout.rooms if r.name == name), None)
 
 
@@ -289,7 +289,7 @@ def _room_at(world: World, x: float, y: float) -> RoomPlan | None:
     return next((r for r in world.layout.rooms if r.contains(x, y)), None)
 
 
-def _aabb_box(lo: Sequence[float], hi: Sequence[float]) -> Box:
+def aabb_box(lo: Sequence[float], hi: Sequence[float]) -> Box:
     return Box((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2,
                (hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2, (hi[2] - lo[2]) / 2)
 
@@ -300,13 +300,13 @@ def resolve_target(world: World, name: str) -> tuple[Box, float | None, RoomPlan
     Rooms: anywhere inside (distance 0). Furniture and objects: their current AABB, in the
     room they stand in. A person without a body: their spawn point. KeyError if unknown.
     """
-    room = _room(world, name)
+    room = room_named(world, name)
     if room is not None:
-        return _aabb_box((room.x0, room.y0, 0.0), (room.x1, room.y1, 0.0)), 0.0, room
+        return aabb_box((room.x0, room.y0, 0.0), (room.x1, room.y1, 0.0)), 0.0, room
     if name in world.bodies:
-        box = _aabb_box(*body_aabb(world.client, world.bodies[name]))
+        box = aabb_box(*body_aabb(world.client, world.bodies[name]))
         plan = world.layout.furniture.get(name)
-        region = _room(world, plan.room) if plan is not None else _room_at(world, box.x, box.y)
+        region = room_named(world, plan.room) if plan is not None else _room_at(world, box.x, box.y)
         return box, None, region
     if any(a.name == name for a in (*world.persons, *world.agents)):
         from scenes.layout import spawn_point
@@ -355,7 +355,7 @@ def front_region(world: World, name: str, far: float = FRONT_FAR[-1]) -> tuple[B
     return Box((xa + xb) / 2, (ya + yb) / 2, 0.0, (xb - xa) / 2, (yb - ya) / 2, 0.0), (ox, oy)
 
 
-def _carrying_radius(robot: Robot, base_radius: float) -> float | None:
+def carrying_radius(robot: Robot, base_radius: float) -> float | None:
     """Put the arm in its driving pose and return the radius the grid must be inflated by; None if it cannot.
 
     Empty hand: the stowed arm, `base_radius`. Holding an object: stowed if the object
@@ -412,7 +412,7 @@ def navigate(world: World, robot: Robot, target_name: str, *, stop_within: float
     stop = stop_within if stop_override is None else stop_override
     radius = grid.robot_radius if grid is not None else ROBOT_RADIUS
     if robot.held is not None:      # the driving pose decides the footprint, so it comes before planning
-        need = _carrying_radius(robot, radius)
+        need = carrying_radius(robot, radius)
         if need is None:
             return NavResult(False, robot.last_reason)
         if need > radius + 1e-9:
@@ -474,6 +474,6 @@ def navigate(world: World, robot: Robot, target_name: str, *, stop_within: float
     return NavResult(True, "", path, moved, len(poses), moved / BASE_SPEED, poses)
 
 
-__all__ = ["BASE_SPEED", "ROBOT_RADIUS", "STOP_WITHIN", "NavResult", "OccupancyGrid", "corner_zone",
-           "door_swing_distance", "footprint_distance", "front_region", "navigate", "path_length", "plan_path",
-           "resolve_target", "swing_keepout"]
+__all__ = ["BASE_SPEED", "ROBOT_RADIUS", "STOP_WITHIN", "NavResult", "OccupancyGrid", "aabb_box", "carrying_radius",
+           "corner_zone", "door_swing_distance", "footprint_distance", "front_region", "navigate", "path_length",
+           "plan_path", "resolve_target", "room_named", "swing_keepout"]

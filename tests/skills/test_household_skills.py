@@ -20,8 +20,8 @@ from scenes.layout import spawn_point
 from skills.base import ExecutionContext, SkillResult
 from skills.check import check_transition, observe
 from skills.dispatch import run_action
+from skills.geometry_helpers import in_contact
 from skills.household import PERSON_RADIUS, ensure_person_body, person_grasps
-from skills.library import in_contact
 from skills.robot import static_bodies
 
 

@@ -303,7 +303,8 @@ def test_open_door_backs_the_base_out_of_the_swing(tgpo_demo_dir: Path) -> None:
     and the opening door stopped at 78 deg against the base. Navigating there keeps the swing out of the stop
     cells, and open_ first backs a base that stands in the swing out of it; the joint then reaches its target."""
     from skills.base import ExecutionContext
-    from skills.library import DOOR_TOL_RAD, MANIP_RANGE, distance_to, open_
+    from skills.doors import DOOR_TOL_RAD, open_
+    from skills.geometry_helpers import MANIP_RANGE, distance_to
     from skills.navigation import door_swing_distance, swing_keepout
 
     name = "kitchen_island_28"

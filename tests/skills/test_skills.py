@@ -19,8 +19,10 @@ from skills.base import ExecutionContext, SkillResult
 from skills.check import check_transition, observe
 from skills.dispatch import run_action
 from skills.executor import execute_plan
-from skills.library import ARM_STANDOFF, MANIP_RANGE, distance_to, free_spots, in_contact, inside_cavity
+from skills.geometry_helpers import MANIP_RANGE, distance_to, in_contact, inside_cavity
+from skills.navigate_skill import ARM_STANDOFF
 from skills.robot import ARM_MOUNT_X, BASE_HEIGHT, MAX_REACH, SHOULDER_Z
+from skills.surfaces import free_spots
 
 
 def act(ctx: ExecutionContext, text: str) -> SkillResult:
@@ -603,19 +605,20 @@ def test_cavity_spots_pack_against_a_side_not_in_the_middle(ctx: ExecutionContex
     """Regression (recombined task 10): the first tupperware went into the middle of the fridge (the spot nearest the
     robot), leaving 0.29 m and 0.19 m either side, and the second one (0.26 m) fitted in neither; the front band's
     spots snug against a side wall or a neighbour now come first."""
-    from skills.library import CAVITY_SIDE_M, SPOT_STEP_M, _aabb, _cavity_now, _facing, cavity_free_spots
+    from skills.geometry_helpers import SPOT_STEP_M, aabb, cavity_now, opening_direction
+    from skills.receptacles import CAVITY_SIDE_M, cavity_free_spots
 
-    cav, facing = _cavity_now(ctx, "refrigerator_5"), _facing(ctx, "refrigerator_5")
+    cav, facing = cavity_now(ctx, "refrigerator_5"), opening_direction(ctx, "refrigerator_5")
     assert cav is not None and facing is not None
     # the robot straight in front of the middle of the opening: the nearest spot is the middle one
     assert ctx.robot.set_base(cav.x + facing[0] * (cav.hy + 0.8), cav.y + facing[1] * (cav.hy + 0.8), 0.0)
     spots = cavity_free_spots(ctx, "mug_12", "refrigerator_5")
     assert spots
-    lo, hi = _aabb(ctx, "mug_12")
+    lo, hi = aabb(ctx, "mug_12")
     hx, hy = (hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2
     x, y = spots[0]
     edges = [cav.x - cav.hx, cav.x + cav.hx]
-    edges += [e for a, b in (_aabb(ctx, n) for n in ("milk_carton_14",))
+    edges += [e for a, b in (aabb(ctx, n) for n in ("milk_carton_14",))
               if a[1] < y + hy and b[1] > y - hy for e in (a[0], b[0])]
     gap = min(abs(x - hx - e) if e <= x else abs(e - x - hx) for e in edges)
     assert gap <= CAVITY_SIDE_M + SPOT_STEP_M + 0.02, (spots[:3], cav)
@@ -640,19 +643,19 @@ def test_reach_refuses_to_sink_the_arm_into_a_given_dynamic_obstacle(ctx: Execut
 def test_an_object_container_is_reached_clear_of_its_rim_first_then_as_before(ctx: ExecutionContext) -> None:
     """Into an object container the arm first keeps clear of it; only where no such pose exists (a sack on the floor,
     recombined task 3) the same attempt runs once more without, as before. Furniture cavities are never retried."""
-    from skills import library
+    from skills import receptacles
 
     seen: list[bool] = []
 
     def attempt() -> SkillResult:
-        seen.append(library._KEEP_CLEAR[0])
+        seen.append(receptacles._KEEP_CLEAR[0])
         return SkillResult(len(seen) > 1, "first try failed")
 
-    assert library._clear_of_container_first(ctx, "mug_12", attempt, None).ok
-    assert seen == [True, False] and library._KEEP_CLEAR[0]
+    assert receptacles._clear_of_container_first(ctx, "mug_12", attempt, None).ok
+    assert seen == [True, False] and receptacles._KEEP_CLEAR[0]
     seen.clear()
-    assert not library._clear_of_container_first(ctx, "refrigerator_5", attempt, None).ok
+    assert not receptacles._clear_of_container_first(ctx, "refrigerator_5", attempt, None).ok
     assert seen == [True]
     seen.clear()
-    assert not library._clear_of_container_first(ctx, "mug_12", attempt, "mug_12").ok   # the hand changed: no retry
+    assert not receptacles._clear_of_container_first(ctx, "mug_12", attempt, "mug_12").ok   # the hand changed: no retry
     assert seen == [True]
