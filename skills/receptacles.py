@@ -40,7 +40,7 @@ from skills.geometry_helpers import (
     opening_direction,
     settle,
 )
-from skills.surfaces import contents, heat_if_on, place_upright, ready_to_pick, upright_half
+from skills.surfaces import contents, heat_if_on, place_upright, ready_to_pick, record_next_to, upright_half
 
 #: Lift inside a furniture cavity before withdrawing through its front (the hand is under the top panel).
 INNER_LIFT_M = 0.01
@@ -400,14 +400,7 @@ def place_next_to_inside(ctx: ExecutionContext, agent: str, obj: str, ref: str, 
     if not any(lk.parent == r and lk.child == ref and lk.kind == "in" for lk in extract_scene_graph(world).links):
         return SkillResult(False, f"{ref} is not in {r}")
     res = _clear_of_container_first(ctx, r, lambda: _place_inside(ctx, obj, r, near=ref), obj)
-    if not res.ok:
-        return res
-    gap = footprint_gap(aabb(ctx, obj), aabb(ctx, ref))
-    if gap > NEXT_TO_M:
-        return SkillResult(False, f"{obj} came to rest {gap:.2f} m from {ref} (next to needs <= {NEXT_TO_M} m)",
-                           res.sim_time_s, res.steps)
-    world.next_to.add((obj, ref, r))
-    return res
+    return record_next_to(ctx, res, obj, ref, r)
 
 __all__ = ["CAVITY_SIDE_M", "INNER_LIFT_M", "cavity_free_spots", "pick_from_receptacle", "place_in_receptacle",
            "place_next_to_inside"]

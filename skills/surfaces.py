@@ -329,15 +329,20 @@ def place_next_to_surface(ctx: ExecutionContext, agent: str, obj: str, ref: str,
     fail = in_reach(ctx, ref)
     if fail is not None:
         return fail
-    res = _place(ctx, obj, surface, near=ref)
-    if not res.ok:
-        return res
+    return record_next_to(ctx, _place(ctx, obj, surface, near=ref), obj, ref, surface)
+
+
+def record_next_to(ctx: ExecutionContext, placed: SkillResult, obj: str, ref: str, support: str) -> SkillResult:
+    """After a successful placing next to `ref`: fail if `obj` came to rest farther than NEXT_TO_M from it,
+    else record `(obj, ref, support)` in `World.next_to` (the extractor keeps it while it holds)."""
+    if not placed.ok:
+        return placed
     gap = footprint_gap(aabb(ctx, obj), aabb(ctx, ref))
     if gap > NEXT_TO_M:
         return SkillResult(False, f"{obj} came to rest {gap:.2f} m from {ref} (next to needs <= {NEXT_TO_M} m)",
-                           res.sim_time_s, res.steps)
-    world.next_to.add((obj, ref, surface))
-    return res
+                           placed.sim_time_s, placed.steps)
+    ctx.world.next_to.add((obj, ref, support))
+    return placed
 
 
 def _place(ctx: ExecutionContext, obj: str, surface: str, near: str | None = None) -> SkillResult:
@@ -468,4 +473,4 @@ def heat_if_on(ctx: ExecutionContext, obj: str, support: str) -> None:
 
 __all__ = ["FLAT_RATIO", "GRASP_TILT_DEG", "SPREAD_M", "SPREAD_TRIES", "UPRIGHT_TOL_DEG", "contents", "free_spots",
            "heat_if_on", "pick_from_surface", "place_next_to_surface", "place_on_surface", "place_upright",
-           "ready_to_pick", "surface_top", "upright_half"]
+           "ready_to_pick", "record_next_to", "surface_top", "upright_half"]
