@@ -1,9 +1,9 @@
 # SFT of the tiny tier on CPU (2 cores): the shipped checkpoint checkpoints/tgpo-tiny-sft.
 #   tgpo train sft --config configs/sft_tiny_cpu.yaml --data data --out runs/sft-tiny
-# Sizing (measured with this config on 2 *shared* cores, load average 4-7, 1 torch thread): ~400 tokens/s
-# (0.28 examples/s; 2 threads gave ~160 tokens/s there). Examples average ~1,420 tokens (max ~2,600) with the
-# 6k-token vocabulary. `limit: 1000` x 1 epoch = 1.4 M tokens: ~20-25 min on 2 dedicated cores (~1-1.2k tokens/s
-# expected), ~60 min under that contention. All 20k tasks x 1 epoch = 28 M tokens: ~20 h at the measured rate.
+# Sizing, measured with this config: on 2 idle cores 1,113 tokens/s with 2 torch threads (719 with 1); on the
+# same cores shared with other work (load 4-7) ~400 tokens/s with 1 thread and ~160 with 2 (busy cores stall
+# OpenMP: set cpu_threads: 1 there). Examples average ~1,420 tokens (max ~2,600) with the 6k-token vocabulary.
+# `limit: 1000` x 1 epoch = 1.4 M tokens: ~21 min on 2 idle cores. All 20k tasks x 1 epoch = 28 M tokens: ~7 h.
 model: tiny
 data: data
 out: runs/sft-tiny
@@ -29,7 +29,7 @@ sr_eval_tasks: 10
 sr_eval_steps: 0
 sr_max_new_tokens: 400
 dtype: fp32
-cpu_threads: 1         # shared 2-core box: 1 torch thread is much faster than 2 (busy cores stall OpenMP)
+cpu_threads: 2         # idle cores: 2 threads are 1.5x faster than 1; on a busy shared box use 1
 vocab_size: 6144
 tokenizer_tasks: 5000
 tiny: {}               # Qwen2 config overrides of models.TINY_CONFIG (none: 256 hidden, 4 layers)
