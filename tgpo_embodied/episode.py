@@ -36,21 +36,13 @@ from tgpo_embodied.task import Task, write_json_atomic
 DEFAULT_MAX_REPLANS = 5
 
 
-@dataclass
-class ActionLog:
-    """One executed (or attempted) action, with the subgoal and attempt it belonged to."""
+@dataclass(kw_only=True)
+class ActionLog(ActionRecord):
+    """One executed (or attempted) action: the executor's record, with the subgoal and attempt it belonged to."""
 
     index: int
     subgoal: int
     attempt: int
-    action: str
-    ok: bool
-    reason: str
-    check_ok: bool
-    missing: list[str] = field(default_factory=list)
-    unexpected: list[str] = field(default_factory=list)
-    sim_time_s: float = 0.0
-    wall_s: float = 0.0
 
 
 @dataclass
@@ -205,9 +197,7 @@ def _run_subgoals(ctx: ExecutionContext, subgoals: Any, report: EpisodeReport, v
                         attempt: int = attempt) -> None:
                 nonlocal sim_clock
                 sim_clock += record.sim_time_s
-                entry = ActionLog(len(report.actions), sub_index, attempt, record.action, record.ok, record.reason,
-                                  record.check_ok, record.missing, record.unexpected, record.sim_time_s,
-                                  record.wall_s)
+                entry = ActionLog(**vars(record), index=len(report.actions), subgoal=sub_index, attempt=attempt)
                 report.actions.append(entry)
                 if progress is not None:
                     progress.update(1)
