@@ -41,6 +41,9 @@ class ExecutionContext:
     world: World
     robot: Robot
     agent_name: str = ""
+    #: Reaching into an object container keeps the arm out of its walls and contents; a skill's second try
+    #: (skills/receptacles.py) turns this off for its duration.
+    keep_clear_of_containers: bool = True
 
     def __post_init__(self) -> None:
         if not self.agent_name:

@@ -86,10 +86,6 @@ def _front_poses(ctx: ExecutionContext, r: str, point: tuple[float, float]) -> l
     return out
 
 
-#: Whether `_container_obstacles` is in force; `_clear_of_container_first` turns it off for its second try.
-_KEEP_CLEAR = [True]
-
-
 def _clear_of_container_first(ctx: ExecutionContext, r: str, attempt: Callable[[], SkillResult],
                               held: str | None) -> SkillResult:
     """Run `attempt` with the arm kept clear of the object container `r` (`_container_obstacles`); if that fails,
@@ -102,13 +98,13 @@ def _clear_of_container_first(ctx: ExecutionContext, r: str, attempt: Callable[[
     pushed aside a few centimetres still leaves the action physically done.
     """
     res = attempt()
-    if res.ok or r not in ctx.world.layout.objects or not _KEEP_CLEAR[0] or ctx.robot.held != held:
+    if res.ok or r not in ctx.world.layout.objects or not ctx.keep_clear_of_containers or ctx.robot.held != held:
         return res
-    _KEEP_CLEAR[0] = False
+    ctx.keep_clear_of_containers = False
     try:
         again = attempt()
     finally:
-        _KEEP_CLEAR[0] = True
+        ctx.keep_clear_of_containers = True
     return again if again.ok else res
 
 
@@ -121,7 +117,7 @@ def _container_obstacles(ctx: ExecutionContext, r: str, exclude: str | None = No
     the held object are left out.
     """
     world = ctx.world
-    if not _KEEP_CLEAR[0] or r not in world.layout.objects or r not in world.bodies:
+    if not ctx.keep_clear_of_containers or r not in world.layout.objects or r not in world.bodies:
         return []
     out = [world.bodies[r]]
     for name in world.layout.objects:

@@ -648,11 +648,11 @@ def test_an_object_container_is_reached_clear_of_its_rim_first_then_as_before(ct
     seen: list[bool] = []
 
     def attempt() -> SkillResult:
-        seen.append(receptacles._KEEP_CLEAR[0])
+        seen.append(ctx.keep_clear_of_containers)
         return SkillResult(len(seen) > 1, "first try failed")
 
     assert receptacles._clear_of_container_first(ctx, "mug_12", attempt, None).ok
-    assert seen == [True, False] and receptacles._KEEP_CLEAR[0]
+    assert seen == [True, False] and ctx.keep_clear_of_containers
     seen.clear()
     assert not receptacles._clear_of_container_first(ctx, "refrigerator_5", attempt, None).ok
     assert seen == [True]
