@@ -6,8 +6,8 @@ they are emitted verbatim, and the model continues after them. Each `Completion`
 the ids split into the forced and the generated part, because TGPO computes gradients
 through all completion tokens, the forced ones included (paper, section `sec:tgpo`).
 
-Token ids are what the model saw: the prompt is tokenised on its own, the forced prefix
-on its own (`tokenizer(prefix, add_special_tokens=False)`), exactly as
+Token ids are what the model saw: the prompt is tokenised by `prompt.encode_prompt`, the
+forced prefix on its own (`tokenizer(prefix, add_special_tokens=False)`), exactly as
 `prompt.encode_example` tokenises SFT examples. Decoding stops at a stop token (eos,
 `<|im_end|>`, `<|endoftext|>`, whichever the tokenizer has) or after `max_new_tokens`
 generated tokens (the forced ones do not count). The stop token is kept at the end of
@@ -22,6 +22,8 @@ from typing import Any
 
 import torch
 from transformers import GenerationConfig
+
+from tgpo_embodied.prompt import encode_prompt
 
 
 @dataclass(frozen=True)
@@ -108,7 +110,7 @@ def generate(
     pad = _pad_id(tokenizer, stops)
     rows: list[tuple[list[int], list[int], str]] = []
     for prompt, prefix in zip(prompt_list, prefix_list, strict=True):
-        encoded = (_encode(tokenizer, prompt), _encode(tokenizer, prefix or ""), prefix or "")
+        encoded = (encode_prompt(tokenizer, prompt) if prompt else [], _encode(tokenizer, prefix or ""), prefix or "")
         rows.extend([encoded] * num_samples)
 
     config = GenerationConfig(

@@ -137,8 +137,13 @@ def serialize_scene(scene: SceneGraph) -> str:
 
 
 def user_message(instruction: str, scene: SceneGraph) -> str:
-    """The user turn: the instruction, then the scene."""
-    return f"Instruction: {instruction.strip()}\nScene:\n{serialize_scene(scene)}"
+    """The user turn: the scene, then the instruction.
+
+    The scene comes first so that every task in one house shares the same prompt prefix (up to and including
+    the line break after the scene): SFT packs several tasks of a house behind one copy of it
+    (`training.data`), and decoding could reuse its cache.
+    """
+    return f"Scene:\n{serialize_scene(scene)}\nInstruction: {instruction.strip()}"
 
 
 def build_messages(instruction: str, scene: SceneGraph, *, system: str = SYSTEM_PROMPT) -> list[dict[str, str]]:
@@ -152,7 +157,7 @@ def has_chat_template(tokenizer: Any) -> bool:
 
 def plain_prompt(instruction: str, scene: SceneGraph, *, system: str = SYSTEM_PROMPT) -> str:
     """The prompt for tokenizers without a chat template: clear section markers, answer last."""
-    return (f"{system}\n\n{INSTRUCTION_MARKER}\n{instruction.strip()}\n\n{SCENE_MARKER}\n{serialize_scene(scene)}"
+    return (f"{system}\n\n{SCENE_MARKER}\n{serialize_scene(scene)}\n{INSTRUCTION_MARKER}\n{instruction.strip()}"
             f"\n\n{ANSWER_MARKER}\n")
 
 
@@ -165,6 +170,17 @@ def build_prompt(instruction: str, scene: SceneGraph, tokenizer: Any = None, *, 
         assert isinstance(text, str)
         return text
     return plain_prompt(instruction, scene, system=system)
+
+
+def split_prompt(prompt: str) -> tuple[str, str]:
+    """(shared prefix, task part) of a prompt built by `build_prompt`: the prefix is everything up to and
+    including the line break that ends the scene, identical for every task in the same house; the task part
+    (instruction, end of the user turn, start of the answer) follows. `prefix + task == prompt`."""
+    for marker in ("\nInstruction: ", "\n" + INSTRUCTION_MARKER + "\n"):
+        cut = prompt.rfind(marker)
+        if cut >= 0:
+            return prompt[: cut + 1], prompt[cut + 1:]
+    raise ValueError("not a policy prompt: no instruction after the scene")
 
 
 def completion_text(output: PolicyOutput | str) -> str:
@@ -185,12 +201,23 @@ def end_of_completion(tokenizer: Any) -> str:
     return tokenizer.eos_token or ""
 
 
+def encode_prompt(tokenizer: Any, prompt: str) -> list[int]:
+    """Token ids of a prompt: the shared prefix and the task part (`split_prompt`) tokenised separately and
+    joined, so a task packed behind its house's prefix in SFT sees exactly the ids it sees at decoding time.
+    A text that is not a policy prompt is tokenised whole."""
+    try:
+        parts = split_prompt(prompt)
+    except ValueError:
+        parts = (prompt,)
+    return [i for part in parts for i in tokenizer(part, add_special_tokens=False)["input_ids"]]
+
+
 def encode_example(tokenizer: Any, prompt: str, completion: str) -> tuple[list[int], list[int]]:
     """Token ids of (prompt, completion + end token), tokenised separately exactly as `generation` does at
-    inference (the prompt, then the completion's own tokens), so SFT and decoding see the same boundary."""
-    prompt_ids = tokenizer(prompt, add_special_tokens=False)["input_ids"]
+    inference (the prompt by `encode_prompt`, then the completion's own tokens), so SFT and decoding see the
+    same boundary."""
     completion_ids = tokenizer(completion + end_of_completion(tokenizer), add_special_tokens=False)["input_ids"]
-    return list(prompt_ids), list(completion_ids)
+    return encode_prompt(tokenizer, prompt), list(completion_ids)
 
 
 def count_nodes(scene: SceneGraph) -> int:
@@ -219,5 +246,5 @@ def corpus_texts(items: Sequence[tuple[str, SceneGraph, str | None]]) -> list[st
 
 
 __all__ = ["ANSWER_MARKER", "INSTRUCTION_MARKER", "SCENE_MARKER", "SYSTEM_PROMPT", "build_messages", "build_prompt",
-           "completion_text", "corpus_texts", "count_nodes", "encode_example", "end_of_completion",
-           "has_chat_template", "plain_prompt", "serialize_scene", "tokens_per_node", "user_message"]
+           "completion_text", "corpus_texts", "count_nodes", "encode_example", "encode_prompt", "end_of_completion",
+           "has_chat_template", "plain_prompt", "serialize_scene", "split_prompt", "tokens_per_node", "user_message"]
