@@ -52,10 +52,22 @@ CHAT_TEMPLATE = (
     "{% if add_generation_prompt %}{{ '<|im_start|>assistant\n' }}{% endif %}"
 )
 
-#: Pre-tokenisation: words joined by underscores stay one piece (`kitchen_counter`), an instance number
-#: with its underscore is another (`_4`), punctuation runs and whitespace as usual. BPE then merges
-#: frequent names into single tokens, which is what keeps a scene at ~9 tokens per node.
-_PRETOKEN_PATTERN = r" ?[A-Za-z]+(?:_[A-Za-z]+)*|_?[0-9]+| ?[^\sA-Za-z0-9]+|\s+(?!\S)|\s+"
+#: Pre-tokenisation:
+#: - a trace step's verb and connectors are pieces of their own (` Pick_up_`, `_from_`, `_next_to_`), so
+#:   `Pick_up_tea_bag_103_from_cabinet_52` gives the names as `tea_bag` `_103` and `cabinet` `_52` (in the scene
+#:   and in goal atoms they carry their space: ` tea_bag`), not verb-object tokens (` Pick_up_tea_bag`) that a
+#:   model would have to learn one per verb and type;
+#: - words joined by underscores stay one piece (` kitchen_counter`), a negated state keeps its `!`
+#:   (` !is_open`), an instance number with its underscore is another piece (`_4`);
+#: - a scene line's break, indent and link kind are one piece (`\n  on`), punctuation runs and whitespace as usual.
+#: BPE then merges frequent pieces into single tokens: about 5 tokens per scene node (6.5 before these rules).
+_STEP_VERBS = ("Pick_up", "Place", "Hand_over", "Move", "Open", "Close", "Turn_on", "Turn_off", "Light", "Put_out",
+               "Fill", "Empty", "Clean", "Dirty", "Heat", "Cool", "Undo", "Make")
+_STEP_CONNECTORS = ("from", "on", "in", "next_to", "to")
+_PRETOKEN_PATTERN = (r" ?(?:" + "|".join(_STEP_VERBS) + r")_(?=[a-z])"
+                     r"|_(?:" + "|".join(_STEP_CONNECTORS) + r")_(?=[A-Za-z])"
+                     r"|\n *(?:in|on)(?= )"
+                     r"| ?!?[A-Za-z]+(?:_[A-Za-z]+)*|_?[0-9]+| ?[^\sA-Za-z0-9!]+| ?!|\s+(?!\S)|\s+")
 
 DEFAULT_VOCAB_SIZE = 6144
 
