@@ -1,7 +1,7 @@
 """The policy prompt: instruction + scene graph as text, the same for every tokenizer and model tier.
 
 The scene is written as an indented tree, one line per node, so that a 150-node house
-fits a small context (about 8-10 tokens per node with the tiny tokenizer):
+fits a small context (about 5 tokens per node with the tiny tokenizer, 14.7 with SmolLM2's):
 
 ```
 kitchen_1 is_clean require_floor_cleaner

@@ -17,7 +17,7 @@ from tgpo_embodied.policy import PolicyRequest
 from tgpo_embodied.reference_policy import ReferencePolicy
 from tgpo_embodied.task import write_tasks
 from tgpo_embodied.training import ConfigError, config_from_dict, load_config
-from tgpo_embodied.training.data import encode_tasks, example_texts, to_dataset
+from tgpo_embodied.training.data import PackedCollator, encode_tasks, example_texts, to_dataset
 from tgpo_embodied.training.sft import (
     FINAL_DIR,
     LOG_FILE,
@@ -68,16 +68,45 @@ def test_labels_are_masked_exactly_on_prompt_tokens(data_dir, tmp_path):
     for task, row in zip(tasks, rows, strict=True):
         prompt, completion = example_texts(task, tokenizer)
         prompt_ids = tokenizer(prompt, add_special_tokens=False)["input_ids"]
-        ids, labels = row["input_ids"], row["labels"]
-        assert ids[: len(prompt_ids)] == prompt_ids
+        ids = row["input_ids"]
+        labels = trainer.data_collator([row])["labels"][0].tolist()
+        assert ids[: len(prompt_ids)] == prompt_ids  # the ids decoding sees
         assert all(label == -100 for label in labels[: len(prompt_ids)])
         assert labels[len(prompt_ids):] == ids[len(prompt_ids):]  # every completion token is a target
         assert ids[-1] == tokenizer.eos_token_id  # the end token <|im_end|> is learned too
         assert tokenizer.decode(ids[len(prompt_ids):], skip_special_tokens=True) == completion
-    batch = trainer.data_collator(rows[:2])  # TRL's collator pads labels with -100, never unmasks the prompt
+    batch = trainer.data_collator(rows[:2])  # padding is -100, never an unmasked prompt token
     n0 = len(rows[0]["input_ids"])
-    assert batch["labels"][0, :n0].tolist() == rows[0]["labels"]
+    assert batch["labels"][0, :n0].tolist() == trainer.data_collator(rows[:1])["labels"][0].tolist()
     assert (batch["labels"][0, n0:] == -100).all()
+    assert batch["attention_mask"].shape == batch["input_ids"].shape  # one task per row: the plain causal mask
+
+
+def test_packed_rows_train_each_task_on_exactly_its_own_prompt(data_dir, tmp_path):
+    """Tasks of one house packed behind one copy of its scene: same ids, same positions, and the summed loss of
+    the packed row equals the sum of the tasks' losses one per row (each part sees only the prefix and itself)."""
+    cfg = micro(data_dir, tmp_path / "run")
+    tasks = load_training_tasks(cfg)
+    model, tokenizer, _ = build_model_and_tokenizer(cfg, tasks, None)
+    model.eval()
+    single = encode_tasks(tasks, tokenizer, max_length=cfg.max_length)
+    packed = encode_tasks(tasks, tokenizer, max_length=100_000, pack_tokens=100_000)
+    assert packed.stats()["examples"] == len(tasks) and len(packed.rows) == 1  # one house
+    assert max(packed.rows[0]["segment_ids"]) == len(tasks)
+    assert packed.row_tokens < single.row_tokens and packed.tokens == single.tokens
+    collate = PackedCollator(pad_id=tokenizer.pad_token_id)
+
+    def summed_nll(rows):
+        batch = collate(rows)
+        with torch.no_grad():
+            loss = model(**batch).loss
+        return float(loss) * int((batch["labels"][:, 1:] != -100).sum())
+
+    alone = sum(summed_nll([row]) for row in single.rows)
+    assert summed_nll(packed.rows) == pytest.approx(alone, rel=1e-4)
+    batch = collate(packed.rows)
+    assert batch["attention_mask"].dim() == 4
+    assert int((batch["labels"] != -100).sum()) == single.completion_tokens
 
 
 def test_overlong_examples_are_dropped_or_truncated_and_counted(data_dir, tmp_path):

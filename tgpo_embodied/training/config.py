@@ -46,6 +46,9 @@ class SFTRunConfig:
     #: Cutoff length in tokens (prompt + completion); longer examples are dropped or truncated (`overlong`).
     max_length: int = 15000
     overlong: str = "drop"
+    #: Pack tasks of the same house behind one copy of its scene, up to this many tokens per row (0: one task
+    #: per row). Each task still sees exactly its own prompt (`training.data.encode_tasks`).
+    pack_tokens: int = 0
     #: Use only the first N training tasks (None: all).
     limit: int | None = None
     seed: int = 0
@@ -85,6 +88,7 @@ class SFTRunConfig:
         need(0 <= self.warmup_ratio < 1, f"warmup_ratio must be in [0, 1), got {self.warmup_ratio}")
         need(self.weight_decay >= 0, "weight_decay must be >= 0")
         need(self.max_length >= 16, f"max_length must be >= 16, got {self.max_length}")
+        need(self.pack_tokens >= 0, f"pack_tokens must be >= 0, got {self.pack_tokens}")
         need(self.overlong in OVERLONG, f"overlong must be one of {', '.join(OVERLONG)}, got {self.overlong!r}")
         need(self.dtype in DTYPES, f"dtype must be one of {', '.join(DTYPES)}, got {self.dtype!r}")
         need(self.logging_steps >= 1 and self.save_steps >= 1, "logging_steps and save_steps must be >= 1")

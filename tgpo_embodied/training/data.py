@@ -2,9 +2,9 @@
 reference output in canonical form + the end token, tokenised by `prompt.encode_example` (exactly the
 boundary `generation` decodes across), with a completion mask (0 on prompt tokens, 1 on completion tokens).
 
-The dataset handed to TRL is already tokenised (`input_ids`, `completion_mask`), so TRL's own
-tokenisation (which tokenises prompt + completion as one string) never runs; with
-`completion_only_loss=True` TRL turns the mask into labels (-100 on the prompt).
+The dataset handed to TRL is already tokenised (`input_ids`, `completion_mask`, `segment_ids`), so TRL's own
+tokenisation (which tokenises prompt + completion as one string) never runs; `PackedCollator` turns the
+mask into labels (-100 on the prompt) and builds the attention mask of packed rows.
 """
 
 from __future__ import annotations
@@ -13,31 +13,42 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from tgpo_embodied.prompt import build_prompt, completion_text, encode_example
+from tgpo_embodied.prompt import build_prompt, completion_text, encode_example, split_prompt
 from tgpo_embodied.task import Task
 
 
 @dataclass
 class EncodedSet:
-    """Encoded examples and what was left out or cut."""
+    """Encoded rows and what was left out or cut.
+
+    A row holds one house's shared prompt prefix followed by one or more tasks of that house
+    (`segment_ids`: 0 on the prefix, 1, 2, ... on each task's instruction + completion).
+    """
 
     rows: list[dict[str, Any]] = field(default_factory=list)
     tasks: int = 0
+    #: Tasks encoded (examples), whatever row they went into.
+    examples: int = 0
     #: Tasks without a (parseable) reference output.
     no_reference: int = 0
     #: Examples longer than the cutoff: dropped (overlong=drop) or truncated (overlong=truncate).
     overlong_dropped: int = 0
     overlong_truncated: int = 0
     max_tokens: int = 0
+    #: Tokens of the examples as each is seen at decoding time (its prefix counted once per example).
     tokens: int = 0
+    #: Tokens actually in the rows (a packed prefix counted once per row): the compute.
+    row_tokens: int = 0
     completion_tokens: int = 0
 
     def stats(self) -> dict[str, Any]:
-        n = len(self.rows)
-        return {"tasks": self.tasks, "examples": n, "no_reference": self.no_reference,
+        n = self.examples
+        return {"tasks": self.tasks, "examples": n, "rows": len(self.rows), "no_reference": self.no_reference,
                 "overlong_dropped": self.overlong_dropped, "overlong_truncated": self.overlong_truncated,
-                "tokens": self.tokens, "completion_tokens": self.completion_tokens,
-                "mean_tokens": round(self.tokens / n, 1) if n else 0.0, "max_tokens": self.max_tokens}
+                "tokens": self.tokens, "row_tokens": self.row_tokens, "completion_tokens": self.completion_tokens,
+                "mean_tokens": round(self.tokens / n, 1) if n else 0.0,
+                "mean_row_tokens": round(self.row_tokens / len(self.rows), 1) if self.rows else 0.0,
+                "max_tokens": self.max_tokens}
 
 
 def example_texts(task: Task, tokenizer: Any) -> tuple[str, str] | None:
@@ -51,40 +62,127 @@ def example_texts(task: Task, tokenizer: Any) -> tuple[str, str] | None:
     return build_prompt(task.instruction, task.scene, tokenizer), completion
 
 
-def encode_tasks(tasks: Sequence[Task], tokenizer: Any, *, max_length: int, overlong: str = "drop") -> EncodedSet:
-    """Rows `{"input_ids", "completion_mask", "task_id"}`, one per task with a reference output.
-
-    An example longer than `max_length` is dropped (`overlong="drop"`) or cut to its first `max_length` tokens
-    (`"truncate"`; TRL's `keep_start` would cut the same, this only counts it); a row is never fully masked.
-    """
-    out = EncodedSet(tasks=len(tasks))
+def _segments(tasks: Sequence[Task], tokenizer: Any, out: EncodedSet, max_length: int, overlong: str
+              ) -> dict[str, tuple[list[int], list[tuple[list[int], list[int]]]]]:
+    """Per distinct prompt prefix (one house): its ids and each task's (ids, completion mask) after it."""
+    groups: dict[str, tuple[list[int], list[tuple[list[int], list[int]]]]] = {}
     for task in tasks:
         texts = example_texts(task, tokenizer)
         if texts is None:
             out.no_reference += 1
             continue
-        prompt_ids, completion_ids = encode_example(tokenizer, *texts)
-        ids = prompt_ids + completion_ids
-        mask = [0] * len(prompt_ids) + [1] * len(completion_ids)
-        if len(ids) > max_length:
-            if overlong == "drop" or len(prompt_ids) >= max_length:
+        prompt, completion = texts
+        prefix, task_part = split_prompt(prompt)
+        if prefix not in groups:
+            groups[prefix] = (list(tokenizer(prefix, add_special_tokens=False)["input_ids"]), [])
+        prefix_ids, members = groups[prefix]
+        part_ids = list(tokenizer(task_part, add_special_tokens=False)["input_ids"])
+        completion_ids = encode_example(tokenizer, "", completion)[1]
+        ids = part_ids + completion_ids
+        mask = [0] * len(part_ids) + [1] * len(completion_ids)
+        total = len(prefix_ids) + len(ids)
+        if total > max_length:
+            if overlong == "drop" or len(prefix_ids) + len(part_ids) >= max_length:
                 out.overlong_dropped += 1
                 continue
-            ids, mask = ids[:max_length], mask[:max_length]
+            keep = max_length - len(prefix_ids)
+            ids, mask = ids[:keep], mask[:keep]
             out.overlong_truncated += 1
-        out.rows.append({"input_ids": ids, "completion_mask": mask, "task_id": task.id})
-        out.tokens += len(ids)
+        members.append((ids, mask))
+        out.examples += 1
+        out.tokens += len(prefix_ids) + len(ids)
         out.completion_tokens += sum(mask)
-        out.max_tokens = max(out.max_tokens, len(ids))
+        out.max_tokens = max(out.max_tokens, len(prefix_ids) + len(ids))
+    return groups
+
+
+def encode_tasks(tasks: Sequence[Task], tokenizer: Any, *, max_length: int, overlong: str = "drop",
+                 pack_tokens: int = 0) -> EncodedSet:
+    """Rows `{"input_ids", "completion_mask", "segment_ids"}` from the tasks with a reference output.
+
+    Without packing (`pack_tokens=0`) each task is its own row: prompt + completion, exactly the ids decoding
+    sees. With `pack_tokens=N`, tasks of the same house share one copy of the house's prompt prefix (the
+    system turn and the scene, `prompt.split_prompt`), followed by as many of their instruction + completion
+    parts as fit in N tokens; `PackedCollator` masks attention so that each part sees only the prefix and
+    itself, with positions continuing from the prefix, so every task is trained on exactly what it would see
+    alone, and the scene (85% of a task's tokens) is read once for several tasks.
+
+    An example longer than `max_length` is dropped (`overlong="drop"`) or cut to its first `max_length` tokens
+    (`"truncate"`); a row is never fully masked.
+    """
+    out = EncodedSet(tasks=len(tasks))
+    limit = max(pack_tokens, 0)
+    for prefix_ids, members in _segments(tasks, tokenizer, out, max_length, overlong).values():
+        row: dict[str, Any] | None = None
+        for ids, mask in members:
+            fits = row is not None and len(row["input_ids"]) + len(ids) <= min(limit, max_length)
+            if not fits:
+                if row is not None:
+                    out.rows.append(row)
+                row = {"input_ids": list(prefix_ids), "completion_mask": [0] * len(prefix_ids),
+                       "segment_ids": [0] * len(prefix_ids)}
+            assert row is not None
+            segment = row["segment_ids"][-1] + 1
+            row["input_ids"] += ids
+            row["completion_mask"] += mask
+            row["segment_ids"] += [segment] * len(ids)
+        if row is not None:
+            out.rows.append(row)
+    out.row_tokens = sum(len(r["input_ids"]) for r in out.rows)
     return out
 
 
 def to_dataset(encoded: EncodedSet) -> Any:
-    """The rows as a `datasets.Dataset` (columns input_ids, completion_mask)."""
+    """The rows as a `datasets.Dataset` (columns input_ids, completion_mask, segment_ids)."""
     from datasets import Dataset
 
-    return Dataset.from_dict({"input_ids": [r["input_ids"] for r in encoded.rows],
-                              "completion_mask": [r["completion_mask"] for r in encoded.rows]})
+    return Dataset.from_dict({key: [r[key] for r in encoded.rows]
+                              for key in ("input_ids", "completion_mask", "segment_ids")})
+
+
+@dataclass
+class PackedCollator:
+    """Batches rows for the model: right padding, labels (-100 off the completions), and, for packed rows, a
+    4-D attention mask (a token sees earlier tokens of its own part and of the shared prefix) with position
+    ids that restart after the prefix for every part. Rows of one task each get the plain causal mask."""
+
+    pad_id: int
+
+    def __call__(self, rows: list[dict[str, Any]]) -> dict[str, Any]:
+        import torch
+
+        width = max(len(r["input_ids"]) for r in rows)
+        batch = len(rows)
+        input_ids = torch.full((batch, width), self.pad_id, dtype=torch.long)
+        labels = torch.full((batch, width), -100, dtype=torch.long)
+        packed = any(max(r["segment_ids"]) > 1 for r in rows)
+        plain_mask = torch.zeros((batch, width), dtype=torch.long)
+        positions = torch.zeros((batch, width), dtype=torch.long)
+        allowed = torch.zeros((batch, 1, width, width), dtype=torch.bool) if packed else None
+        for b, row in enumerate(rows):
+            n = len(row["input_ids"])
+            ids = torch.tensor(row["input_ids"], dtype=torch.long)
+            input_ids[b, :n] = ids
+            if "labels" in row:  # TRL has already turned the completion mask into labels
+                labels[b, :n] = torch.tensor(row["labels"], dtype=torch.long)
+            else:
+                labels[b, :n] = torch.where(torch.tensor(row["completion_mask"], dtype=torch.bool), ids, -100)
+            plain_mask[b, :n] = 1
+            segment = torch.tensor(row["segment_ids"], dtype=torch.long)
+            prefix = int((segment == 0).sum())
+            pos = torch.arange(n)
+            for s in segment.unique().tolist():
+                if s:
+                    where = segment == s
+                    pos[where] = prefix + torch.arange(int(where.sum()))
+            positions[b, :n] = pos
+            if allowed is not None:
+                same = (segment[:, None] == segment[None, :]) | (segment[None, :] == 0)
+                allowed[b, 0, :n, :n] = same & torch.ones(n, n, dtype=torch.bool).tril()
+                pad = torch.arange(n, width)
+                allowed[b, 0, pad, pad] = True  # a padding row must see something (no NaN); its label is -100
+        mask = allowed if allowed is not None else plain_mask
+        return {"input_ids": input_ids, "attention_mask": mask, "position_ids": positions, "labels": labels}
 
 
 def tokenizer_corpus(tasks: Sequence[Task], limit: int) -> list[str]:
@@ -94,4 +192,4 @@ def tokenizer_corpus(tasks: Sequence[Task], limit: int) -> list[str]:
     return corpus_texts([(t.instruction, t.scene, t.reference_output) for t in tasks[:limit]])
 
 
-__all__ = ["EncodedSet", "encode_tasks", "example_texts", "to_dataset", "tokenizer_corpus"]
+__all__ = ["EncodedSet", "PackedCollator", "encode_tasks", "example_texts", "to_dataset", "tokenizer_corpus"]

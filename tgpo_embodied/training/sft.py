@@ -1,12 +1,14 @@
 """Supervised fine-tuning of the subgoal policy on the completion only, on TRL's `SFTTrainer`.
 
 How TRL is used: the training set is handed over *pre-tokenised* (`input_ids` +
-`completion_mask`, built by `training.data.encode_tasks` with `prompt.encode_example`, i.e.
-prompt and completion tokenised separately exactly as `generation` decodes), so TRL skips its
-own tokenisation; `completion_only_loss=True` makes TRL set labels to -100 on every prompt
-token, and its collator pads. Everything else (optimiser, cosine schedule with warm-up,
-gradient accumulation, bf16, checkpoint rotation, resume with data order and RNG, multi-GPU
-through accelerate) is TRL's / transformers' own. The tokenizer is passed as an object
+`completion_mask` + `segment_ids`, built by `training.data.encode_tasks` with
+`prompt.encode_example`, i.e. prompt and completion tokenised separately exactly as `generation`
+decodes), so TRL skips its own tokenisation; our `PackedCollator` sets labels to -100 on every
+prompt token, pads, and gives packed rows (several tasks of one house behind one copy of its
+scene) the attention mask and positions that make each task see only its own prompt.
+Everything else (optimiser, cosine schedule with warm-up, gradient accumulation, bf16,
+checkpoint rotation, resume with data order and RNG, multi-GPU through accelerate) is TRL's /
+transformers' own. The tokenizer is passed as an object
 (`processing_class`), never re-loaded by name (which would swap in Qwen2Tokenizer for our
 tiny checkpoints). `SafeStateMixin` keeps checkpoints free of pickles.
 
@@ -56,17 +58,18 @@ def _resolve(data_dir: Path, name: str) -> Path:
 
 
 def load_training_tasks(cfg: SFTRunConfig) -> list[Any]:
-    from tgpo_embodied.task import TaskError, load_tasks
+    from itertools import islice
+
+    from tgpo_embodied.task import TaskError, iter_tasks
 
     path = _resolve(Path(cfg.data), cfg.train_file)
     if not path.is_file():
         raise TrainingError(f"no training file {path}; build the data with 'tgpo data build --out {cfg.data} "
                             f"--train N' or pass --data DIR")
-    try:
-        tasks = load_tasks(path)
+    try:  # reading stops after `limit` tasks: each reads its scene file, ~6 ms a task
+        return list(islice(iter_tasks(path), cfg.limit))
     except TaskError as err:
         raise TrainingError(str(err)) from None
-    return tasks[: cfg.limit] if cfg.limit else tasks
 
 
 def last_checkpoint(out: Path) -> Path | None:
@@ -220,6 +223,7 @@ def sft_arguments(cfg: SFTRunConfig, *, accumulation: int, progress: bool = True
         max_length=cfg.max_length,
         truncation_mode="keep_start",
         completion_only_loss=True,
+        remove_unused_columns=False,  # segment_ids reach PackedCollator
         packing=False,
         padding_free=False,
         seed=cfg.seed,
@@ -242,16 +246,19 @@ def sft_arguments(cfg: SFTRunConfig, *, accumulation: int, progress: bool = True
 
 
 def make_trainer(model: Any, tokenizer: Any, dataset: Any, args: Any, *, callbacks: list[Any] | None = None) -> Any:
-    """The `SFTTrainer` (with pickle-free checkpoints) over a pre-tokenised dataset; the tokenizer is passed as an
-    object (`processing_class`)."""
+    """The `SFTTrainer` (with pickle-free checkpoints) over a pre-tokenised dataset, batched by `PackedCollator`;
+    the tokenizer is passed as an object (`processing_class`)."""
     from trl import SFTTrainer
 
+    from tgpo_embodied.training.data import PackedCollator
     from tgpo_embodied.training.state_io import SafeStateMixin
 
     class Trainer(SafeStateMixin, SFTTrainer):
         pass
 
-    return Trainer(model=model, args=args, train_dataset=dataset, processing_class=tokenizer, callbacks=callbacks)
+    pad = tokenizer.pad_token_id if tokenizer.pad_token_id is not None else tokenizer.eos_token_id
+    return Trainer(model=model, args=args, train_dataset=dataset, processing_class=tokenizer, callbacks=callbacks,
+                   data_collator=PackedCollator(pad_id=int(pad or 0)))
 
 
 # ----------------------------------------------------------------------------------------- the run
@@ -283,13 +290,15 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
 
     tasks = load_training_tasks(cfg)
     model, tokenizer, base = build_model_and_tokenizer(cfg, tasks, resume_from)
-    encoded = encode_tasks(tasks, tokenizer, max_length=cfg.max_length, overlong=cfg.overlong)
+    encoded = encode_tasks(tasks, tokenizer, max_length=cfg.max_length, overlong=cfg.overlong,
+                           pack_tokens=cfg.pack_tokens)
     if not encoded.rows:
         raise TrainingError(f"no usable training examples in {len(tasks)} tasks ({encoded.stats()})")
     stats = encoded.stats()
     say(f"sft: {stats['examples']} examples from {stats['tasks']} tasks ({stats['no_reference']} without reference, "
         f"{stats['overlong_dropped']} dropped and {stats['overlong_truncated']} truncated at {cfg.max_length} "
-        f"tokens; mean {stats['mean_tokens']} tokens, max {stats['max_tokens']}); model {base}, "
+        f"tokens; mean {stats['mean_tokens']} tokens, max {stats['max_tokens']}) in {stats['rows']} rows "
+        f"(mean {stats['mean_row_tokens']} tokens); model {base}, "
         f"{models.parameter_count(model) / 1e6:.2f} M parameters; batch {cfg.batch_size} x {accumulation} x "
         f"{state.num_processes} processes")
     if state.is_main_process:
@@ -307,16 +316,20 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
 
     history = trainer.state.log_history
     losses = [(int(h["step"]), float(h["loss"])) for h in history if "loss" in h and "step" in h]
-    seen_tokens = next((h["num_tokens"] for h in reversed(history) if "num_tokens" in h), None)
     metrics = output.metrics
     start_step = int(resume_from.name.split("-")[-1]) if resume_from else 0
     done_steps = trainer.state.global_step - start_step
-    examples_done = done_steps * cfg.batch_size * accumulation * state.num_processes
+    # Rows are what the trainer counts; a packed row holds several examples (TRL's own num_tokens metric sums
+    # the 4-D attention mask of packed rows, so it is not used).
+    rows_done = min(done_steps * cfg.batch_size * accumulation * state.num_processes,
+                    math.ceil(len(encoded.rows) * max(cfg.epochs, 0)) if cfg.max_steps < 0 else 1 << 62)
+    per_row = stats["examples"] / max(len(encoded.rows), 1)
     throughput = {"train_runtime_s": round(float(metrics.get("train_runtime", wall)), 2),
                   "steps_this_run": done_steps,
-                  "examples_per_s": round(examples_done / wall, 3) if wall else 0.0,
-                  "tokens_per_s": round(examples_done * stats["mean_tokens"] / wall, 1) if wall else 0.0,
-                  "seen_tokens": float(seen_tokens) if seen_tokens is not None else math.nan}
+                  "examples_per_s": round(rows_done * per_row / wall, 3) if wall else 0.0,
+                  "row_tokens_per_s": round(rows_done * stats["mean_row_tokens"] / wall, 1) if wall else 0.0,
+                  "tokens_per_s": round(rows_done * per_row * stats["mean_tokens"] / wall, 1) if wall else 0.0,
+                  "seen_row_tokens": float(rows_done * stats["mean_row_tokens"])}
     steps_per_epoch = math.ceil(len(encoded.rows) / (cfg.batch_size * accumulation * state.num_processes))
     final = out / FINAL_DIR
     if trainer.is_world_process_zero():
