@@ -1,33 +1,36 @@
 # SFT of the tiny tier on CPU (2 cores): the shipped checkpoint checkpoints/tgpo-tiny-sft.
+#   tgpo data build --out data --train 20000 --workers 2
 #   tgpo train sft --config configs/sft_tiny_cpu.yaml --data data --out runs/sft-tiny
-# Sizing, measured with this config: on 2 idle cores 1,113 tokens/s with 2 torch threads (719 with 1); on the
-# same cores shared with other work (load 4-7) ~400 tokens/s with 1 thread and ~160 with 2 (busy cores stall
-# OpenMP: set cpu_threads: 1 there). Examples average ~1,420 tokens (max ~2,600) with the 6k-token vocabulary.
-# `limit: 1000` x 1 epoch = 1.4 M tokens: ~21 min on 2 idle cores. All 20k tasks x 1 epoch = 28 M tokens: ~7 h.
+# Sizing, measured on 2 idle cores: a task is ~1,060 tokens (an ~860-token prompt, 85% of it the scene at ~5.1
+# tokens per node). One task per row (pack_tokens: 0, batch 1, no padding) trains ~3.1 tasks/s in a bare
+# forward/backward loop; packing the tasks of a house behind one copy of its scene reads the scene once per row:
+# 5.6 / 5.9 / 6.7 / 5.4 tasks/s at pack_tokens 1536 / 2048 / 3072 / 4096 (longer rows pay the quadratic masked
+# attention). Inside the trainer 14k tasks x 1 epoch at 3072 take about an hour.
 model: tiny
 data: data
 out: runs/sft-tiny
 train_file: train.jsonl
-limit: 1000            # first N training tasks (null: all)
+limit: 14000          # first N training tasks (null: all); 14k x 1 epoch fits ~1 h on 2 cores
 epochs: 1
 max_steps: -1
-batch_size: 4          # per-device micro-batch
-grad_accumulation: 4   # effective batch 16
+batch_size: 1          # per-device micro-batch: one packed row, no padding
+grad_accumulation: 2   # two rows (~12 tasks) per optimiser step
 lr: 1.0e-3             # a from-scratch 4.6 M model needs a far larger step than the paper's 5e-6 fine-tune
 lr_scheduler: cosine
 warmup_ratio: 0.05
 weight_decay: 0.01
 max_grad_norm: 1.0
-max_length: 4096       # tokens (prompt + completion); longer examples are dropped (counted in log.json)
+max_length: 4096       # tokens per row (prompt + completion); longer examples are dropped (counted in log.json)
 overlong: drop
+pack_tokens: 3072      # tasks of one house share its scene prefix in a row of up to this many tokens
 seed: 0
 logging_steps: 5
-save_steps: 25
+save_steps: 50
 save_total_limit: 2
 eval_split: null       # e.g. test_easy.jsonl for a periodic SR check (greedy decoding is slow on CPU)
 sr_eval_tasks: 10
 sr_eval_steps: 0
-sr_max_new_tokens: 400
+sr_max_new_tokens: 640
 dtype: fp32
 cpu_threads: 2         # idle cores: 2 threads are 1.5x faster than 1; on a busy shared box use 1
 vocab_size: 6144
