@@ -52,22 +52,28 @@ CHAT_TEMPLATE = (
     "{% if add_generation_prompt %}{{ '<|im_start|>assistant\n' }}{% endif %}"
 )
 
-#: Pre-tokenisation:
+#: Pre-tokenisation, designed so that an object's name is the same tokens wherever it appears, and a
+#: one-word type is the same token as the instruction's word for it (`slippers`):
+#: - names (a word run followed by `_<number>`) and plain words are pieces without their leading space (a
+#:   space before them is a piece of its own), so `slippers_179` is `slippers` `_179` in the scene, in goal
+#:   atoms and in trace steps, and "the slippers" in the instruction is `the` ` ` `slippers`;
 #: - a trace step's verb and connectors are pieces of their own (` Pick_up_`, `_from_`, `_next_to_`), so
-#:   `Pick_up_tea_bag_103_from_cabinet_52` gives the names as `tea_bag` `_103` and `cabinet` `_52` (in the scene
-#:   and in goal atoms they carry their space: ` tea_bag`), not verb-object tokens (` Pick_up_tea_bag`) that a
-#:   model would have to learn one per verb and type;
-#: - words joined by underscores stay one piece (` kitchen_counter`), a negated state keeps its `!`
-#:   (` !is_open`), an instance number with its underscore is another piece (`_4`);
-#: - a scene line's break, indent and link kind are one piece (`\n  on`), punctuation runs and whitespace as usual.
-#: BPE then merges frequent pieces into single tokens: about 5 tokens per scene node (6.5 before these rules).
+#:   `Pick_up_tea_bag_103_from_cabinet_52` is ` Pick_up_` `tea_bag` `_103` `_from_` `cabinet` `_52`;
+#: - a scene line's break, indent, link kind and the space after it are one piece (`\n  on `);
+#: - state flags (words joined by underscores, not followed by a number) keep their space and `!`
+#:   (` is_clean`, ` !is_open`), so a node's states cost a token each;
+#: - instance numbers with their underscore (`_4`), punctuation runs and whitespace as usual.
+#: BPE then merges frequent pieces into single tokens: about 5 tokens per scene node.
 _STEP_VERBS = ("Pick_up", "Place", "Hand_over", "Move", "Open", "Close", "Turn_on", "Turn_off", "Light", "Put_out",
                "Fill", "Empty", "Clean", "Dirty", "Heat", "Cool", "Undo", "Make")
 _STEP_CONNECTORS = ("from", "on", "in", "next_to", "to")
 _PRETOKEN_PATTERN = (r" ?(?:" + "|".join(_STEP_VERBS) + r")_(?=[a-z])"
                      r"|_(?:" + "|".join(_STEP_CONNECTORS) + r")_(?=[A-Za-z])"
-                     r"|\n *(?:in|on)(?= )"
-                     r"| ?!?[A-Za-z]+(?:_[A-Za-z]+)*|_?[0-9]+| ?[^\sA-Za-z0-9!]+| ?!|\s+(?!\S)|\s+")
+                     r"|\n *(?:in|on) (?=\S)"
+                     r"|[A-Za-z]+(?:_[A-Za-z]+)*(?=_[0-9])"
+                     r"| ?!?(?>[A-Za-z]+(?:_[A-Za-z]+)+)(?!_[0-9])"
+                     r"| ?![A-Za-z]+"
+                     r"|[A-Za-z]+|_?[0-9]+| ?[^\sA-Za-z0-9!]+| ?!|\s+(?!\S)|\s+")
 
 DEFAULT_VOCAB_SIZE = 6144
 

@@ -155,6 +155,24 @@ def test_tokens_per_node_bounded(scene, tokenizer, tgpo_demo_path_or_none):
             assert count_nodes(g) > 100 and tokens_per_node(g, tok) <= 12
 
 
+def test_a_name_is_the_same_tokens_in_scene_step_and_atom_and_a_one_word_type_matches_the_instruction(
+        scene, tokenizer, reference):
+    """What lets a small model copy names: `mug_12` is `mug` `_12` in the scene tree, in the trace step
+    `Pick_up_mug_12_...` and in the goal atom; the instruction's word "mug" is the same `mug` token."""
+    def pieces(text):
+        return [tokenizer.decode([i]) for i in tokenizer(text, add_special_tokens=False)["input_ids"]]
+
+    name = ["mug", "_12"]
+    scene_pieces = pieces(serialize_scene(scene))
+    step_pieces = pieces("1. Pick_up_mug_12_from_kitchen_counter_4\n")
+    atom_pieces = pieces("   Subtask goal: ['(holding agent_0 mug_12)']\n")
+    for where in (scene_pieces, step_pieces, atom_pieces):
+        assert any(where[i:i + 2] == name for i in range(len(where) - 1)), where[:40]
+    assert "mug" in pieces("Please bring me the mug.")
+    assert pieces("Pick_up_mug_12_from_kitchen_counter_4")[-2:] == ["kitchen_counter", "_4"]
+    assert " !is_open" in scene_pieces  # a negated state is one piece
+
+
 @pytest.fixture
 def tgpo_demo_path_or_none():
     path = Path(os.environ.get("TGPO_DEMO_DIR", ROOT.parent / "shared" / "fixtures" / "tgpo-demo"))
