@@ -1,7 +1,8 @@
 """`tgpo episode`: run one task end to end in the simulated house and record it for Rerun.
 
 Without arguments it runs the shipped example task (examples/coffee_task.json) with the
-reference policy, writes `runs/episode-<task>/report.json` and `episode.rrd`, and prints
+shipped learned policy (checkpoints/tgpo-tiny-sft; `--policy reference` runs the oracle),
+writes `runs/episode-<task>/report.json` and `episode.rrd`, and prints
 the subgoals, the executed actions and S_feas / S_comp / SR.
 """
 
@@ -14,10 +15,10 @@ from pathlib import Path
 from typing import Any
 
 from tgpo_embodied.cli_base import EXIT_OK, UsageError
+from tgpo_embodied.policy_choice import PolicyChoiceError, make_policy, policy_help
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_TASK = REPO / "examples" / "coffee_task.json"
-POLICIES = ("reference",)
 
 
 def resolve_task(spec: str | None, task_id: str | None) -> Any:
@@ -59,14 +60,11 @@ def cmd_episode(args: argparse.Namespace) -> int:
 
     from planner.verifier import Verifier
     from tgpo_embodied.episode import run_episode, write_report
-    from tgpo_embodied.reference_policy import ReferencePolicy
 
     if not 0.0 <= args.failure_prob <= 1.0:
         raise UsageError(f"--failure-prob must be in [0, 1], got {args.failure_prob}")
     if args.max_replans < 0:
         raise UsageError(f"--max-replans must be >= 0, got {args.max_replans}")
-    if args.policy not in POLICIES:
-        raise UsageError(f"unknown policy {args.policy!r}; available: {', '.join(POLICIES)}")
     task = resolve_task(args.task, args.task_id)
     out = Path(args.out) if args.out else Path("runs") / f"episode-{task.id}"
     out.mkdir(parents=True, exist_ok=True)
@@ -79,7 +77,10 @@ def cmd_episode(args: argparse.Namespace) -> int:
     try:
         with Verifier(time_limit_s=args.time_limit) as verifier, \
                 tqdm(desc=f"episode {task.id}", unit="action", file=sys.stderr, disable=args.json) as bar:
-            policy = ReferencePolicy(verifier)
+            try:
+                policy = make_policy(args.policy, verifier, max_new_tokens=args.max_new_tokens)
+            except PolicyChoiceError as err:
+                raise UsageError(str(err)) from None
             report = run_episode(task, policy, verifier=verifier, failure_prob=args.failure_prob, seed=args.seed,
                                  max_replans=args.max_replans, recorder=recorder, progress=bar)
     finally:
@@ -135,7 +136,8 @@ def add_episode_parser(sub: Any) -> None:
                    help="task file (.json or .jsonl in the task format), behavior:ACTIVITY or recombined:N "
                         f"(default: {DEFAULT_TASK.relative_to(REPO)})")
     e.add_argument("--task-id", help="the task's id within a file of several")
-    e.add_argument("--policy", default="reference", help="subgoal policy: reference (the oracle; default)")
+    e.add_argument("--policy", default=None, metavar="PATH|reference", help=policy_help())
+    e.add_argument("--max-new-tokens", type=int, default=768, help="decoding budget of a learned policy")
     e.add_argument("--failure-prob", type=float, default=0.0, metavar="P",
                    help="make each action fail with probability P (seeded); the runner must recover")
     e.add_argument("--seed", type=int, default=0, help="seed of the layout and the failure injection (default 0)")

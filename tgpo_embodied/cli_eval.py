@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from tgpo_embodied.cli_base import EXIT_OK, UsageError
+from tgpo_embodied.policy_choice import PolicyChoiceError, make_policy, policy_help
 
-POLICIES = ("reference", "random")
 SPLITS = ("train", "test-easy", "test-complex", "test-abstract", "test-human")
 
 
@@ -61,18 +61,6 @@ def _suite(name: str) -> list[Any]:
     return [t for t in (named_task(f"behavior:{a}") for a in CHALLENGE_ACTIVITIES) if t.goal.conditions]
 
 
-def make_policy(name: str, verifier: Any) -> Any:
-    if name == "reference":
-        from tgpo_embodied.reference_policy import ReferencePolicy
-
-        return ReferencePolicy(verifier)
-    if name == "random":
-        from tgpo_embodied.baselines import RandomPolicy
-
-        return RandomPolicy()
-    raise UsageError(f"unknown policy {name!r}; available: {', '.join(POLICIES)}")
-
-
 def cmd_eval(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -83,15 +71,16 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     if args.seeds < 1:
         raise UsageError(f"--seeds must be >= 1, got {args.seeds}")
-    if args.policy not in POLICIES:
-        raise UsageError(f"unknown policy {args.policy!r}; available: {', '.join(POLICIES)}")
     tasks = resolve_tasks(args.tasks, Path(args.data))
     if args.limit is not None:
         tasks = tasks[: args.limit]
     out = Path(args.out)
     seeds = list(range(args.seeds))
     with Verifier(workers=args.workers, time_limit_s=args.time_limit) as verifier:
-        policy = make_policy(args.policy, verifier)
+        try:
+            policy = make_policy(args.policy, verifier, allow_random=True, max_new_tokens=args.max_new_tokens)
+        except PolicyChoiceError as err:
+            raise UsageError(str(err)) from None
         with tqdm(total=len(tasks) * len(seeds), desc=f"eval {policy.name}", unit="task", file=sys.stderr) as bar:
             records = evaluate(tasks, policy, verifier, seeds, progress=bar)
     summary = summarise(records)
@@ -102,10 +91,33 @@ def cmd_eval(args: argparse.Namespace) -> int:
     table = summary_markdown(policy.name, summary)
     write_text_atomic(out / "summary.md", [table])
     plots = plot_scalability(records, out / "plots", f"{policy.name}, {len(tasks)} tasks")
+    if args.card:
+        _record_in_card(policy, args, summary)
     print(table)
     print(f"records {out / 'records.jsonl'}\nsummary {out / 'summary.json'}, {out / 'summary.md'}\n"
           f"plots   {', '.join(str(p) for p in plots)}")
     return EXIT_OK
+
+
+def _record_in_card(policy: Any, args: argparse.Namespace, summary: dict[str, Any]) -> None:
+    """Write this evaluation into the evaluated checkpoint's model card (`measured_results`, keyed by the task
+    sets), so the numbers travel with the weights."""
+    from tgpo_embodied.models import update_card
+
+    path = getattr(policy, "path", None)
+    if path is None:
+        raise UsageError("--card needs a learned policy loaded from a checkpoint directory")
+    previous = policy.card.get("measured_results")
+    results = dict(previous) if isinstance(previous, dict) else {}
+    command = f"tgpo eval --policy {args.policy or 'default'} --tasks {' '.join(args.tasks)} --seeds {args.seeds}"
+    results[" ".join(args.tasks)] = {
+        "command": command + (f" --limit {args.limit}" if args.limit else ""), "seeds": args.seeds,
+        "decoding": "greedy",
+        "categories": {c: {"n": s.n, "sr": round(s.sr_mean, 4), "feasibility": round(s.feas_mean, 4),
+                           "completion": round(s.comp_mean, 4), "time_mean_s": round(s.time_mean_s, 3)}
+                       for c, s in summary.items()}}
+    policy.card = update_card(path, {"measured_results": results})
+    print(f"card    {path / 'README.md'} (measured_results)")
 
 
 def add_eval_parser(sub: Any) -> None:
@@ -116,7 +128,8 @@ def add_eval_parser(sub: Any) -> None:
                     "completion, planning time) as JSON and markdown in the layout of the paper's tables, and "
                     "plots of SR against scene size, plan length, abstraction ratio and preconditions per "
                     "action. Exit 0 when it ran, 2 on unusable input.")
-    e.add_argument("--policy", default="reference", help=f"policy: {', '.join(POLICIES)} (default reference)")
+    e.add_argument("--policy", default=None, metavar="PATH|reference|random", help=policy_help(allow_random=True))
+    e.add_argument("--max-new-tokens", type=int, default=768, help="decoding budget of a learned policy")
     e.add_argument("--tasks", nargs="+", required=True, metavar="FILE_OR_SPLIT",
                    help="task files (.jsonl/.json), folders of .jsonl files, split names "
                         f"({', '.join(SPLITS)}, looked up in --data) or suites (behavior, recombined)")
@@ -126,6 +139,8 @@ def add_eval_parser(sub: Any) -> None:
     e.add_argument("--workers", type=int, default=1, help="planner worker processes (default 1)")
     e.add_argument("--time-limit", type=float, default=10.0, help="seconds per planner call (default 10)")
     e.add_argument("--out", default="runs/eval", help="output folder (default runs/eval)")
+    e.add_argument("--card", action="store_true",
+                   help="also record the results in the evaluated checkpoint's model card (measured_results)")
     e.set_defaults(func=cmd_eval)
 
 

@@ -12,45 +12,17 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from pathlib import Path
 from typing import Any
 
 from tgpo_embodied.cli_base import EXIT_OK, UsageError
-
-DEFAULT_CHECKPOINT = Path("checkpoints") / "tgpo-tiny-sft"
-
-
-def default_checkpoint() -> Path | None:
-    """The shipped checkpoint: ./checkpoints/tgpo-tiny-sft, else the one in the source tree, else None."""
-    for root in (Path.cwd(), Path(__file__).resolve().parents[1]):
-        path = root / DEFAULT_CHECKPOINT
-        if (path / "config.json").is_file():
-            return path
-    return None
+from tgpo_embodied.policy_choice import DEFAULT_CHECKPOINT, PolicyChoiceError, default_checkpoint, make_policy
 
 
 def _policy(spec: str | None, verifier: Any, *, max_new_tokens: int) -> Any:
-    if spec == "reference":
-        from tgpo_embodied.reference_policy import ReferencePolicy
-
-        return ReferencePolicy(verifier)
-    if spec is None:
-        path = default_checkpoint()
-        if path is None:
-            raise UsageError(f"no trained policy at {DEFAULT_CHECKPOINT} (none ships yet): train one with "
-                             "'tgpo train sft --config configs/sft_tiny_cpu.yaml --out runs/sft-tiny' and pass "
-                             "--policy runs/sft-tiny/final, or use --policy reference --goal GOAL.json")
-    else:
-        path = Path(spec)
-        if not path.is_dir():
-            raise UsageError(f"--policy {spec}: not a checkpoint directory (or 'reference')")
-    from tgpo_embodied.learned_policy import LearnedPolicy
-    from tgpo_embodied.models import ModelUnavailable
-
     try:
-        return LearnedPolicy(path, max_new_tokens=max_new_tokens)
-    except (OSError, ValueError, ModelUnavailable) as err:
-        raise UsageError(f"cannot load the policy checkpoint {path}: {err}") from None
+        return make_policy(spec, verifier, max_new_tokens=max_new_tokens)
+    except PolicyChoiceError as err:
+        raise UsageError(str(err)) from None
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -121,7 +93,7 @@ def add_plan_parser(sub: Any) -> None:
     p.add_argument("--goal", help="goal specification JSON (only for --policy reference)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the report")
     p.add_argument("--seed", type=int, default=0, help="request seed (sampling policies; default 0)")
-    p.add_argument("--max-new-tokens", type=int, default=1024, help="decoding budget of a learned policy")
+    p.add_argument("--max-new-tokens", type=int, default=768, help="decoding budget of a learned policy")
     p.add_argument("--time-limit", type=float, default=10.0, help="seconds per planner call (default 10)")
     p.set_defaults(func=cmd_plan)
 

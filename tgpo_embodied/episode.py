@@ -126,7 +126,9 @@ def run_episode(task: Task, policy: SubgoalPolicy, *, verifier: Verifier, failur
             recorder.log_cameras(ctx.world, ctx.robot)
         t0 = time.perf_counter()
         try:
-            report.policy_output = policy.propose(PolicyRequest(task.instruction, graph, task.goal))
+            # only an oracle is given the goal; a learned policy sees the instruction and the observed scene
+            report.policy_output = policy.propose(PolicyRequest(task.instruction, graph,
+                                                                task.goal if policy.is_oracle else None))
         except PolicyError as err:
             report.errors.append(f"policy: {err}")
         report.policy_s = time.perf_counter() - t0

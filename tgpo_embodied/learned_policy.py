@@ -33,6 +33,8 @@ class LearnedPolicy:
         self._init(checkpoint.model, checkpoint.tokenizer, name or Path(str(checkpoint_path)).name, greedy=greedy,
                    temperature=temperature, top_p=top_p, max_new_tokens=max_new_tokens)
         self.card = checkpoint.card
+        #: The checkpoint directory (None for a policy over an in-memory model or a hub id).
+        self.path: Path | None = Path(checkpoint_path) if Path(str(checkpoint_path)).is_dir() else None
 
     @classmethod
     def from_model(cls, model: Any, tokenizer: Any, name: str, *, greedy: bool = True, temperature: float = 1.0,
@@ -41,7 +43,7 @@ class LearnedPolicy:
         policy = cls.__new__(cls)
         policy._init(model, tokenizer, name, greedy=greedy, temperature=temperature, top_p=top_p,
                      max_new_tokens=max_new_tokens)
-        policy.card = {}
+        policy.card, policy.path = {}, None
         return policy
 
     def _init(self, model: Any, tokenizer: Any, name: str, *, greedy: bool, temperature: float, top_p: float,

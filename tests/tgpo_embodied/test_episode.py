@@ -135,7 +135,7 @@ def test_tgpo_episode_cli_writes_report_and_recording(tmp_path, monkeypatch):
     data = mug_task().to_dict()
     task.write_text(json.dumps(data))
     out = tmp_path / "run"
-    assert main(["episode", "--task", str(task), "--out", str(out)]) == 0
+    assert main(["episode", "--task", str(task), "--policy", "reference", "--out", str(out)]) == 0
     report = json.loads((out / "report.json").read_text())
     assert report["sr"] == 1.0 and report["recording"] == str(out / "episode.rrd")
     assert (out / "episode.rrd").stat().st_size > 0

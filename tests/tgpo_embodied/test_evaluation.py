@@ -90,4 +90,30 @@ def test_tgpo_eval_rejects_unusable_input(tmp_path, capsys):
     assert main(["eval", "--tasks", "test-easy", "--data", str(tmp_path)]) == 2
     assert "tgpo data build" in capsys.readouterr().err
     assert main(["eval", "--policy", "psychic", "--tasks", str(EXAMPLES / "coffee_task.json")]) == 2
-    assert "unknown policy" in capsys.readouterr().err
+    assert "cannot load the policy checkpoint psychic" in capsys.readouterr().err
+    assert main(["eval", "--policy", "reference", "--card", "--tasks", str(EXAMPLES / "coffee_task.json"),
+                 "--out", str(tmp_path / "e")]) == 2
+    assert "--card needs a learned policy" in capsys.readouterr().err
+
+
+def test_tgpo_eval_card_records_the_results_in_the_checkpoint(tmp_path):
+    """`--card` writes the evaluation into the evaluated checkpoint's model card (JSON and README)."""
+    from tgpo_embodied.cli import main
+    from tgpo_embodied.models import build_tiny_model, save_checkpoint, train_tokenizer
+    from tgpo_embodied.prompt import corpus_texts
+
+    scene = load_scene(EXAMPLES / "coffee_scene.json")
+    tokenizer = train_tokenizer(corpus_texts([("do it", scene, None)]), vocab_size=400)
+    model = build_tiny_model(tokenizer, hidden_size=32, num_hidden_layers=1, num_attention_heads=2,
+                             num_key_value_heads=1, intermediate_size=64)
+    checkpoint = save_checkpoint(model, tokenizer, tmp_path / "ckpt", {"tier": "tiny", "name": "micro"})
+    split = tmp_path / "data" / "test_easy.jsonl"
+    write_tasks(split, small_split())
+    assert main(["eval", "--policy", str(checkpoint), "--tasks", "test-easy", "--data", str(tmp_path / "data"),
+                 "--max-new-tokens", "4", "--card", "--out", str(tmp_path / "eval")]) == 0
+    card = json.loads((checkpoint / "tgpo_card.json").read_text())
+    entry = card["measured_results"]["test-easy"]
+    assert entry["command"].startswith("tgpo eval --policy ") and set(entry["categories"]) == {
+        "easy", "complex", "abstract"}
+    assert entry["categories"]["easy"]["sr"] == 0.0  # 4 tokens of an untrained model plan nothing
+    assert "measured_results" in (checkpoint / "README.md").read_text()

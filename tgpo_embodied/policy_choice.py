@@ -1,0 +1,73 @@
+"""Which subgoal policy a command runs: the one place `tgpo episode`, `plan` and `eval` turn `--policy` into a
+policy object.
+
+- no `--policy` (or `default`): the shipped learned checkpoint `checkpoints/tgpo-tiny-sft`;
+- `reference`: the oracle, which reads the task's goal specification (an upper bound, not a learned policy);
+- `random`: the lower bound (`baselines.RandomPolicy`), where a command allows it;
+- anything else: a checkpoint directory (e.g. `runs/sft-tiny/final`) or a model spec `models.load_model`
+  resolves (`smollm2-135m`, a hub id in the local cache).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+DEFAULT_CHECKPOINT = Path("checkpoints") / "tgpo-tiny-sft"
+NAMED_POLICIES = ("default", "reference", "random")
+
+
+class PolicyChoiceError(ValueError):
+    """A `--policy` value that names no usable policy; the message says what exists."""
+
+
+def default_checkpoint() -> Path | None:
+    """The shipped checkpoint: ./checkpoints/tgpo-tiny-sft, else the one in the source tree, else None."""
+    for root in (Path.cwd(), Path(__file__).resolve().parents[1]):
+        path = root / DEFAULT_CHECKPOINT
+        if (path / "config.json").is_file():
+            return path
+    return None
+
+
+def policy_help(allow_random: bool = False) -> str:
+    extra = ", 'random' (lower bound)" if allow_random else ""
+    return (f"subgoal policy: a checkpoint directory, 'reference' (the oracle: reads the goal){extra}; "
+            f"default: the shipped learned policy {DEFAULT_CHECKPOINT}")
+
+
+def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, max_new_tokens: int = 768) -> Any:
+    """The policy `spec` names (see the module docstring); PolicyChoiceError when it names none."""
+    if spec == "reference":
+        from tgpo_embodied.reference_policy import ReferencePolicy
+
+        return ReferencePolicy(verifier)
+    if spec == "random":
+        if not allow_random:
+            raise PolicyChoiceError("--policy random is only for tgpo eval (a lower bound)")
+        from tgpo_embodied.baselines import RandomPolicy
+
+        return RandomPolicy()
+    if spec in (None, "default"):
+        path = default_checkpoint()
+        if path is None:
+            raise PolicyChoiceError(f"the shipped policy {DEFAULT_CHECKPOINT} is not here: run from the repository "
+                                    "root, train one with 'tgpo train sft --config configs/sft_tiny_cpu.yaml --out "
+                                    "runs/sft-tiny' and pass --policy runs/sft-tiny/final, or use --policy reference")
+        target: str | Path = path
+    else:
+        target = spec
+        if not Path(spec).is_dir() and ("/" in spec or spec.startswith(".")):
+            raise PolicyChoiceError(f"--policy {spec}: not a checkpoint directory (or one of "
+                                    f"{', '.join(NAMED_POLICIES[:2 + allow_random])})")
+    from tgpo_embodied.learned_policy import LearnedPolicy
+    from tgpo_embodied.models import ModelUnavailable
+
+    try:
+        return LearnedPolicy(target, max_new_tokens=max_new_tokens)
+    except (OSError, ValueError, ModelUnavailable) as err:
+        raise PolicyChoiceError(f"cannot load the policy checkpoint {target}: {err}") from None
+
+
+__all__ = ["DEFAULT_CHECKPOINT", "NAMED_POLICIES", "PolicyChoiceError", "default_checkpoint", "make_policy",
+           "policy_help"]
