@@ -280,6 +280,23 @@ def save_checkpoint(model: PreTrainedModel, tokenizer: Any, path: str | Path, ca
     return path
 
 
+def update_card(path: str | Path, fields: dict[str, Any]) -> dict[str, Any]:
+    """Merge `fields` into a saved checkpoint's model card (`tgpo_card.json` and its README.md), each file
+    written atomically; returns the new card. Used to record measured results next to the weights."""
+    from tgpo_embodied.task import write_text_atomic
+
+    path = Path(path)
+    card_file = path / CARD_FILE
+    try:
+        card = json.loads(card_file.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{path} has no readable model card {CARD_FILE}: {err}") from None
+    card.update(fields)
+    write_text_atomic(card_file, [json.dumps(card, indent=2, sort_keys=True) + "\n"])
+    write_text_atomic(path / "README.md", [_card_markdown(card)])
+    return card
+
+
 def load_tokenizer(path: str | Path) -> Any:
     """The tokenizer saved in a local directory, exactly as saved.
 
@@ -350,4 +367,4 @@ def load_model(spec: str | Path, *, device: str | torch.device | None = None, dt
 __all__ = ["CHAT_TEMPLATE", "DEFAULT_VOCAB_SIZE", "SMOLLM2_NAME", "SPECIAL_TOKENS", "TINY_CONFIG", "Checkpoint",
            "ModelUnavailable", "build_tiny_model", "cache_dir", "load_checkpoint", "load_model", "load_tokenizer",
            "parameter_count", "save_checkpoint", "smollm2_checkpoint", "smollm2_gguf_path", "tiny_config",
-           "train_tokenizer"]
+           "train_tokenizer", "update_card"]
