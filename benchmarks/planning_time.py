@@ -1,0 +1,89 @@
+"""Benchmark: planning time per task (policy + solving) of the learned policy, against the reference oracle in
+the same run.
+
+For each task of a split (default the Complex test split of a built data folder): the policy writes its
+output (the learned policy decodes greedily, seeing only the instruction and the scene), then the verifier
+solves every subgoal with Fast Downward. Reports median and 90th percentile of policy, solving and total
+seconds, the SR of the outputs, and the ratio of the learned policy's median total to the oracle's
+(whose policy time is its own goal-driven search). Target of the learned-policy issue: median total <= 2 s
+per Complex task on 2 CPU cores.
+
+    python benchmarks/planning_time.py --data data [--split test_complex.jsonl] [--limit 50]
+                                       [--policy default] [--json benchmarks/results/planning-time.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from planner.verifier import Verifier
+from tgpo_embodied.policy import PolicyRequest
+from tgpo_embodied.policy_choice import make_policy
+from tgpo_embodied.task import load_tasks, write_json_atomic
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _quantile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
+
+
+def measure(policy, tasks, verifier) -> dict:
+    """Per-task policy and solve seconds and SR; the summary of their distribution."""
+    policy_s, solve_s, total_s, sr = [], [], [], []
+    for task in tqdm(tasks, desc=policy.name, unit="task"):
+        t0 = time.perf_counter()
+        text = policy.propose(PolicyRequest(task.instruction, task.scene, task.goal if policy.is_oracle else None))
+        t1 = time.perf_counter()
+        result = verifier.verify(task.scene, text, task.goal)
+        t2 = time.perf_counter()
+        policy_s.append(t1 - t0)
+        solve_s.append(t2 - t1)
+        total_s.append(t2 - t0)
+        sr.append(result.reward)
+    return {"policy": policy.name, "oracle": policy.is_oracle, "tasks": len(tasks),
+            "median_policy_s": statistics.median(policy_s), "median_solve_s": statistics.median(solve_s),
+            "median_total_s": statistics.median(total_s), "p90_total_s": _quantile(total_s, 0.9),
+            "sr": statistics.fmean(sr)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", default="data", help="built data folder")
+    parser.add_argument("--split", default="test_complex.jsonl")
+    parser.add_argument("--limit", type=int, default=50, help="first N tasks of the split")
+    parser.add_argument("--policy", default="default", help="learned policy: default (shipped) or a checkpoint")
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    parser.add_argument("--json", default=str(REPO / "benchmarks" / "results" / "planning-time.json"))
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    tasks = load_tasks(Path(args.data) / args.split)[: args.limit]
+    with Verifier() as verifier:  # a fresh verifier each: no subgoal solved by one is a cache hit for the other
+        learned = measure(make_policy(args.policy, verifier), tasks, verifier)
+    with Verifier() as verifier:
+        oracle = measure(make_policy("reference", verifier), tasks, verifier)
+    rows = [learned, oracle]
+    print(f"\n{args.split}, first {len(tasks)} tasks, {args.threads} torch threads\n")
+    print("| policy | median policy s | median solve s | median total s | p90 total s | SR |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        name = r["policy"] + (" (oracle)" if r["oracle"] else "")
+        print(f"| {name} | {r['median_policy_s']:.2f} | {r['median_solve_s']:.2f} | {r['median_total_s']:.2f} | "
+              f"{r['p90_total_s']:.2f} | {r['sr']:.3f} |")
+    ratio = learned["median_total_s"] / oracle["median_total_s"] if oracle["median_total_s"] else float("nan")
+    verdict = "met" if learned["median_total_s"] <= 2.0 else "NOT met"
+    print(f"\nlearned / oracle median total: {ratio:.2f}x; target median <= 2 s: {verdict}")
+    write_json_atomic(Path(args.json), {"split": args.split, "threads": args.threads, "rows": rows,
+                                        "ratio_learned_to_oracle": ratio})
+    print(f"written {args.json}")
+
+
+if __name__ == "__main__":
+    main()
