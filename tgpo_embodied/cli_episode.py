@@ -1,7 +1,7 @@
 """`tgpo episode`: run one task end to end in the simulated house and record it for Rerun.
 
 Without arguments it runs the shipped example task (examples/coffee_task.json) with the
-shipped learned policy (checkpoints/tgpo-tiny-sft; `--policy reference` runs the oracle),
+reference policy (`--policy default` or a checkpoint directory runs a learned one),
 writes `runs/episode-<task>/report.json` and `episode.rrd`, and prints
 the subgoals, the executed actions and S_feas / S_comp / SR.
 """
@@ -136,7 +136,7 @@ def add_episode_parser(sub: Any) -> None:
                    help="task file (.json or .jsonl in the task format), behavior:ACTIVITY or recombined:N "
                         f"(default: {DEFAULT_TASK.relative_to(REPO)})")
     e.add_argument("--task-id", help="the task's id within a file of several")
-    e.add_argument("--policy", default=None, metavar="PATH|reference", help=policy_help())
+    e.add_argument("--policy", default="reference", metavar="PATH|default|reference", help=policy_help())
     e.add_argument("--max-new-tokens", type=int, default=768, help="decoding budget of a learned policy")
     e.add_argument("--failure-prob", type=float, default=0.0, metavar="P",
                    help="make each action fail with probability P (seeded); the runner must recover")

@@ -1,7 +1,8 @@
 """Which subgoal policy a command runs: the one place `tgpo episode`, `plan` and `eval` turn `--policy` into a
 policy object.
 
-- no `--policy` (or `default`): the shipped learned checkpoint `checkpoints/tgpo-tiny-sft`;
+- `default` (and no `--policy` for `tgpo plan`): the shipped learned checkpoint `checkpoints/tgpo-tiny-sft`,
+  a clear error while none ships (`tgpo episode` and `tgpo eval` default to `reference` until then);
 - `reference`: the oracle, which reads the task's goal specification (an upper bound, not a learned policy);
 - `random`: the lower bound (`baselines.RandomPolicy`), where a command allows it;
 - anything else: a checkpoint directory (e.g. `runs/sft-tiny/final`) or a model spec `models.load_model`
@@ -32,8 +33,8 @@ def default_checkpoint() -> Path | None:
 
 def policy_help(allow_random: bool = False) -> str:
     extra = ", 'random' (lower bound)" if allow_random else ""
-    return (f"subgoal policy: a checkpoint directory, 'reference' (the oracle: reads the goal){extra}; "
-            f"default: the shipped learned policy {DEFAULT_CHECKPOINT}")
+    return (f"subgoal policy: 'reference' (the oracle: reads the goal; the default until a learned checkpoint "
+            f"ships), 'default' (the shipped learned policy {DEFAULT_CHECKPOINT}), a checkpoint directory{extra}")
 
 
 def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, max_new_tokens: int = 768) -> Any:
