@@ -22,4 +22,14 @@ def read_text(path: str, what: str) -> str:
         raise UsageError(f"{what} {path} is not UTF-8 text") from None
 
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_OK", "UsageError", "read_text"]
+def resolve_policy(spec: str | None, verifier: object, **kwargs: object) -> object:
+    """`policy_choice.make_policy` for a command: a `--policy` that names no policy is a UsageError."""
+    from tgpo_embodied.policy_choice import PolicyChoiceError, make_policy
+
+    try:
+        return make_policy(spec, verifier, **kwargs)  # type: ignore[arg-type]
+    except PolicyChoiceError as err:
+        raise UsageError(str(err)) from None
+
+
+__all__ = ["EXIT_BAD_INPUT", "EXIT_OK", "UsageError", "read_text", "resolve_policy"]

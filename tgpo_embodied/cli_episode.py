@@ -14,8 +14,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from tgpo_embodied.cli_base import EXIT_OK, UsageError
-from tgpo_embodied.policy_choice import PolicyChoiceError, make_policy, policy_help
+from tgpo_embodied.cli_base import EXIT_OK, UsageError, resolve_policy
+from tgpo_embodied.policy_choice import policy_help
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_TASK = REPO / "examples" / "coffee_task.json"
@@ -77,10 +77,7 @@ def cmd_episode(args: argparse.Namespace) -> int:
     try:
         with Verifier(time_limit_s=args.time_limit) as verifier, \
                 tqdm(desc=f"episode {task.id}", unit="action", file=sys.stderr, disable=args.json) as bar:
-            try:
-                policy = make_policy(args.policy, verifier, max_new_tokens=args.max_new_tokens)
-            except PolicyChoiceError as err:
-                raise UsageError(str(err)) from None
+            policy: Any = resolve_policy(args.policy, verifier, max_new_tokens=args.max_new_tokens)
             report = run_episode(task, policy, verifier=verifier, failure_prob=args.failure_prob, seed=args.seed,
                                  max_replans=args.max_replans, recorder=recorder, progress=bar)
     finally:

@@ -13,8 +13,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from tgpo_embodied.cli_base import EXIT_OK, UsageError
-from tgpo_embodied.policy_choice import PolicyChoiceError, make_policy, policy_help
+from tgpo_embodied.cli_base import EXIT_OK, UsageError, resolve_policy
+from tgpo_embodied.policy_choice import policy_help
 
 SPLITS = ("train", "test-easy", "test-complex", "test-abstract", "test-human")
 
@@ -77,10 +77,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     out = Path(args.out)
     seeds = list(range(args.seeds))
     with Verifier(workers=args.workers, time_limit_s=args.time_limit) as verifier:
-        try:
-            policy = make_policy(args.policy, verifier, allow_random=True, max_new_tokens=args.max_new_tokens)
-        except PolicyChoiceError as err:
-            raise UsageError(str(err)) from None
+        policy: Any = resolve_policy(args.policy, verifier, allow_random=True, max_new_tokens=args.max_new_tokens)
         with tqdm(total=len(tasks) * len(seeds), desc=f"eval {policy.name}", unit="task", file=sys.stderr) as bar:
             records = evaluate(tasks, policy, verifier, seeds, progress=bar)
     summary = summarise(records)

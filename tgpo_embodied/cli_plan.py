@@ -14,15 +14,8 @@ import json
 import time
 from typing import Any
 
-from tgpo_embodied.cli_base import EXIT_OK, UsageError
-from tgpo_embodied.policy_choice import DEFAULT_CHECKPOINT, PolicyChoiceError, default_checkpoint, make_policy
-
-
-def _policy(spec: str | None, verifier: Any, *, max_new_tokens: int) -> Any:
-    try:
-        return make_policy(spec, verifier, max_new_tokens=max_new_tokens)
-    except PolicyChoiceError as err:
-        raise UsageError(str(err)) from None
+from tgpo_embodied.cli_base import EXIT_OK, UsageError, resolve_policy
+from tgpo_embodied.policy_choice import DEFAULT_CHECKPOINT, default_checkpoint
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -53,7 +46,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         except GoalSpecError as e:
             raise UsageError(f"goal {args.goal}: {e}") from None
     with Verifier(time_limit_s=args.time_limit) as verifier:
-        policy = _policy(args.policy, verifier, max_new_tokens=args.max_new_tokens)
+        policy: Any = resolve_policy(args.policy, verifier, max_new_tokens=args.max_new_tokens)
         t0 = time.perf_counter()
         try:
             text = policy.propose(PolicyRequest(instruction=args.instruction, scene=graph, goal=goal, seed=args.seed))

@@ -212,12 +212,16 @@ def encode_prompt(tokenizer: Any, prompt: str) -> list[int]:
     return [i for part in parts for i in tokenizer(part, add_special_tokens=False)["input_ids"]]
 
 
+def encode_completion(tokenizer: Any, completion: str) -> list[int]:
+    """Token ids of a training target: the completion and its end token, tokenised on their own."""
+    return list(tokenizer(completion + end_of_completion(tokenizer), add_special_tokens=False)["input_ids"])
+
+
 def encode_example(tokenizer: Any, prompt: str, completion: str) -> tuple[list[int], list[int]]:
     """Token ids of (prompt, completion + end token), tokenised separately exactly as `generation` does at
     inference (the prompt by `encode_prompt`, then the completion's own tokens), so SFT and decoding see the
     same boundary."""
-    completion_ids = tokenizer(completion + end_of_completion(tokenizer), add_special_tokens=False)["input_ids"]
-    return encode_prompt(tokenizer, prompt), list(completion_ids)
+    return encode_prompt(tokenizer, prompt), encode_completion(tokenizer, completion)
 
 
 def count_nodes(scene: SceneGraph) -> int:
@@ -246,5 +250,6 @@ def corpus_texts(items: Sequence[tuple[str, SceneGraph, str | None]]) -> list[st
 
 
 __all__ = ["ANSWER_MARKER", "INSTRUCTION_MARKER", "SCENE_MARKER", "SYSTEM_PROMPT", "build_messages", "build_prompt",
-           "completion_text", "corpus_texts", "count_nodes", "encode_example", "encode_prompt", "end_of_completion",
-           "has_chat_template", "plain_prompt", "serialize_scene", "split_prompt", "tokens_per_node", "user_message"]
+           "completion_text", "corpus_texts", "count_nodes", "encode_completion", "encode_example", "encode_prompt",
+           "end_of_completion", "has_chat_template", "plain_prompt", "serialize_scene", "split_prompt",
+           "tokens_per_node", "user_message"]

@@ -1,5 +1,5 @@
 """SFT examples from tasks: prompt = `build_prompt(instruction, scene, tokenizer)`, completion = the task's
-reference output in canonical form + the end token, tokenised by `prompt.encode_example` (exactly the
+reference output in canonical form + the end token, tokenised like `prompt.encode_example` (exactly the
 boundary `generation` decodes across), with a completion mask (0 on prompt tokens, 1 on completion tokens).
 
 The dataset handed to TRL is already tokenised (`input_ids`, `completion_mask`, `segment_ids`), so TRL's own
@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from tgpo_embodied.prompt import build_prompt, completion_text, encode_example, split_prompt
+from tgpo_embodied.prompt import build_prompt, completion_text, encode_completion, split_prompt
 from tgpo_embodied.task import Task
 
 
@@ -77,7 +77,7 @@ def _segments(tasks: Sequence[Task], tokenizer: Any, out: EncodedSet, max_length
             groups[prefix] = (list(tokenizer(prefix, add_special_tokens=False)["input_ids"]), [])
         prefix_ids, members = groups[prefix]
         part_ids = list(tokenizer(task_part, add_special_tokens=False)["input_ids"])
-        completion_ids = encode_example(tokenizer, "", completion)[1]
+        completion_ids = encode_completion(tokenizer, completion)
         ids = part_ids + completion_ids
         mask = [0] * len(part_ids) + [1] * len(completion_ids)
         total = len(prefix_ids) + len(ids)

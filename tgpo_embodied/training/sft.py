@@ -321,8 +321,10 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
     done_steps = trainer.state.global_step - start_step
     # Rows are what the trainer counts; a packed row holds several examples (TRL's own num_tokens metric sums
     # the 4-D attention mask of packed rows, so it is not used).
-    rows_done = min(done_steps * cfg.batch_size * accumulation * state.num_processes,
-                    math.ceil(len(encoded.rows) * max(cfg.epochs, 0)) if cfg.max_steps < 0 else 1 << 62)
+    rows_per_step = cfg.batch_size * accumulation * state.num_processes
+    rows_done = done_steps * rows_per_step
+    if cfg.max_steps < 0:  # the last step of an epoch may be partial
+        rows_done = min(rows_done, math.ceil(len(encoded.rows) * cfg.epochs))
     per_row = stats["examples"] / max(len(encoded.rows), 1)
     throughput = {"train_runtime_s": round(float(metrics.get("train_runtime", wall)), 2),
                   "steps_this_run": done_steps,
@@ -330,7 +332,7 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
                   "row_tokens_per_s": round(rows_done * stats["mean_row_tokens"] / wall, 1) if wall else 0.0,
                   "tokens_per_s": round(rows_done * per_row * stats["mean_tokens"] / wall, 1) if wall else 0.0,
                   "seen_row_tokens": float(rows_done * stats["mean_row_tokens"])}
-    steps_per_epoch = math.ceil(len(encoded.rows) / (cfg.batch_size * accumulation * state.num_processes))
+    steps_per_epoch = math.ceil(len(encoded.rows) / rows_per_step)
     final = out / FINAL_DIR
     if trainer.is_world_process_zero():
         unwrapped = trainer.accelerator.unwrap_model(trainer.model)
