@@ -2,10 +2,10 @@
 #   tgpo data build --out data --train 20000 --workers 2
 #   tgpo train sft --config configs/sft_tiny_cpu.yaml --data data --out runs/sft-tiny
 # Sizing, measured on 2 idle cores: a task is ~1,060 tokens (an ~860-token prompt, 85% of it the scene at ~5.1
-# tokens per node). One task per row (pack_tokens: 0, batch 1, no padding) trains ~3.1 tasks/s in a bare
-# forward/backward loop; packing the tasks of a house behind one copy of its scene reads the scene once per row:
-# 5.6 / 5.9 / 6.7 / 5.4 tasks/s at pack_tokens 1536 / 2048 / 3072 / 4096 (longer rows pay the quadratic masked
-# attention). Inside the trainer 14k tasks x 1 epoch at 3072 take about an hour.
+# tokens per node). `python benchmarks/sft_throughput.py` (same run, medians): one task per row (pack_tokens: 0,
+# batch 1, no padding) 4.0 tasks/s; packing the tasks of a house behind one copy of its scene 3.6 / 3.3 / 4.3 /
+# 4.3 tasks/s at pack_tokens 1536 / 2048 / 3072 / 4096 (the masked attention pays back what the shared scene
+# saves). Inside the trainer 14k tasks x 1 epoch at 3072 took 64 min.
 model: tiny
 data: data
 out: runs/sft-tiny
