@@ -37,7 +37,7 @@ def _quantile(values: list[float], q: float) -> float:
 
 def measure(policy, tasks, verifier) -> dict:
     """Per-task policy and solve seconds and SR; the summary of their distribution."""
-    policy_s, solve_s, total_s, sr = [], [], [], []
+    policy_s, solve_s, total_s, sr, feasible = [], [], [], [], []
     for task in tqdm(tasks, desc=policy.name, unit="task"):
         t0 = time.perf_counter()
         text = policy.propose(PolicyRequest(task.instruction, task.scene, task.goal if policy.is_oracle else None))
@@ -48,10 +48,11 @@ def measure(policy, tasks, verifier) -> dict:
         solve_s.append(t2 - t1)
         total_s.append(t2 - t0)
         sr.append(result.reward)
+        feasible.append(result.feasible)
     return {"policy": policy.name, "oracle": policy.is_oracle, "tasks": len(tasks),
             "median_policy_s": statistics.median(policy_s), "median_solve_s": statistics.median(solve_s),
             "median_total_s": statistics.median(total_s), "p90_total_s": _quantile(total_s, 0.9),
-            "sr": statistics.fmean(sr)}
+            "sr": statistics.fmean(sr), "feasible": sum(feasible)}
 
 
 def main() -> None:
@@ -71,14 +72,17 @@ def main() -> None:
         oracle = measure(make_policy("reference", verifier), tasks, verifier)
     rows = [learned, oracle]
     print(f"\n{args.split}, first {len(tasks)} tasks, {args.threads} torch threads\n")
-    print("| policy | median policy s | median solve s | median total s | p90 total s | SR |")
-    print("|---|---|---|---|---|---|")
+    print("| policy | median policy s | median solve s | median total s | p90 total s | SR | feasible |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
-        name = r["policy"] + (" (oracle)" if r["oracle"] else "")
+        name = r["policy"]
         print(f"| {name} | {r['median_policy_s']:.2f} | {r['median_solve_s']:.2f} | {r['median_total_s']:.2f} | "
-              f"{r['p90_total_s']:.2f} | {r['sr']:.3f} |")
+              f"{r['p90_total_s']:.2f} | {r['sr']:.3f} | {r['feasible']}/{r['tasks']} |")
     ratio = learned["median_total_s"] / oracle["median_total_s"] if oracle["median_total_s"] else float("nan")
-    verdict = "met" if learned["median_total_s"] <= 2.0 else "NOT met"
+    if learned["feasible"] * 2 < learned["tasks"]:  # failing outputs stop before most planner calls
+        verdict = f"not measurable: only {learned['feasible']} of {learned['tasks']} outputs are feasible"
+    else:
+        verdict = "met" if learned["median_total_s"] <= 2.0 else "NOT met"
     print(f"\nlearned / oracle median total: {ratio:.2f}x; target median <= 2 s: {verdict}")
     write_json_atomic(Path(args.json), {"split": args.split, "threads": args.threads, "rows": rows,
                                         "ratio_learned_to_oracle": ratio})
