@@ -10,11 +10,11 @@ model: tiny
 data: data
 out: runs/sft-tiny
 train_file: train.jsonl
-limit: 14000          # first N training tasks (null: all); 14k x 1 epoch fits ~1 h on 2 cores
+limit: 12000          # first N training tasks (null: all); 12k x 1 epoch fits ~75 min on 2 cores
 epochs: 1
 max_steps: -1
 batch_size: 1          # per-device micro-batch: one packed row, no padding
-grad_accumulation: 2   # two rows (~12 tasks) per optimiser step
+grad_accumulation: 1   # one packed row (~8 tasks of a house) per optimiser step: more steps per CPU hour
 lr: 1.0e-3             # a from-scratch 4.6 M model needs a far larger step than the paper's 5e-6 fine-tune
 lr_scheduler: cosine
 warmup_ratio: 0.05
@@ -22,7 +22,7 @@ weight_decay: 0.01
 max_grad_norm: 1.0
 max_length: 4096       # tokens per row (prompt + completion); longer examples are dropped (counted in log.json)
 overlong: drop
-pack_tokens: 3072      # tasks of one house share its scene prefix in a row of up to this many tokens
+pack_tokens: 4096      # tasks of one house share its scene prefix in a row of up to this many tokens
 seed: 0
 logging_steps: 5
 save_steps: 50

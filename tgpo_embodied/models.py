@@ -59,7 +59,8 @@ CHAT_TEMPLATE = (
 #:   atoms and in trace steps, and "the slippers" in the instruction is `the` ` ` `slippers`;
 #: - a trace step's verb and connectors are pieces of their own (` Pick_up_`, `_from_`, `_next_to_`), so
 #:   `Pick_up_tea_bag_103_from_cabinet_52` is ` Pick_up_` `tea_bag` `_103` `_from_` `cabinet` `_52`;
-#: - a scene line's break, indent, link kind and the space after it are one piece (`\n  on `);
+#: - a scene line's break, link kind and the space after it are one piece (`\non `), and so is the `: `
+#:   after its parent's name;
 #: - state flags (words joined by underscores, not followed by a number) keep their space and `!`
 #:   (` is_clean`, ` !is_open`), so a node's states cost a token each;
 #: - instance numbers with their underscore (`_4`), punctuation runs and whitespace as usual.
@@ -69,7 +70,7 @@ _STEP_VERBS = ("Pick_up", "Place", "Hand_over", "Move", "Open", "Close", "Turn_o
 _STEP_CONNECTORS = ("from", "on", "in", "next_to", "to")
 _PRETOKEN_PATTERN = (r" ?(?:" + "|".join(_STEP_VERBS) + r")_(?=[a-z])"
                      r"|_(?:" + "|".join(_STEP_CONNECTORS) + r")_(?=[A-Za-z])"
-                     r"|\n *(?:in|on) (?=\S)"
+                     r"|\n *(?:in|on) (?=\S)|: (?=\S)"
                      r"|[A-Za-z]+(?:_[A-Za-z]+)*(?=_[0-9])"
                      r"| ?!?(?>[A-Za-z]+(?:_[A-Za-z]+)+)(?!_[0-9])"
                      r"| ?![A-Za-z]+"

@@ -1,27 +1,31 @@
 """The policy prompt: instruction + scene graph as text, the same for every tokenizer and model tier.
 
-The scene is written as an indented tree, one line per node, so that a 150-node house
-fits a small context (about 5 tokens per node with the tiny tokenizer, 14.7 with SmolLM2's):
+The scene is written as a tree in depth-first order, one line per node, each line naming
+the node's parent, so that a 150-node house fits a small context (about 7 tokens per node
+with the tiny tokenizer):
 
 ```
 kitchen_1 is_clean require_floor_cleaner
- in kitchen_counter_4 :counter is_clean
-  on mug_12 is_clean requires_water_to_clean
- in refrigerator_5 can_be_opened !is_open is_powerable is_powered_on
+in kitchen_1: kitchen_counter_4 :counter is_clean
+on kitchen_counter_4: mug_12 is_clean requires_water_to_clean
+in kitchen_1: refrigerator_5 can_be_opened !is_open is_powerable is_powered_on
 ...
 agent_0 at bedroom_3 holds nothing
 person_0 at living_room_2 holds nothing
 ```
 
 Every node of the graph is present exactly once. A line is
-`<indent><link kind> <name>[ @<category>][ :<type>] <states>`: the indent is the depth
-below the root (one space per level), the link kind (`in`/`on`) is how the node sits in
-its parent (absent at the root), the category is written only where it is not the one
-its depth implies (root: room, depth 1: furniture, deeper: object), the type only where
-it is not the name without its `_N` suffix, true states by name and false ones as
-`!name`, in the order the scene lists them. Nodes whose parent is not in the graph (or
-that sit in a cycle) become roots tagged `^<kind>:<parent>`. Actors come last, with
-their location and what they hold.
+`[<link kind> <parent>: ]<name>[ @<category>][ :<type>] <states>`: the link kind (`in`/`on`)
+and the parent say where the node sits (absent at a root). The parent is on the node's own
+line, not only implied by the tree's order, because that is what lets a small model ground
+"the bowl on the kitchen cabinet" or a step's `_from_<parent>` by looking at one line
+instead of searching back for the enclosing node. Children follow their parent, so a room's
+furniture and a shelf's objects stay together. The category is written only where it is not
+the one its depth implies (root: room, depth 1: furniture, deeper: object), the type only
+where it is not the name without its `_N` suffix, true states by name and false ones as
+`!name`, in the order the scene lists them. Nodes whose parent is not in the graph (or that
+sit in a cycle) become roots tagged `^<kind>:<parent>`. Actors come last, with their
+location and what they hold.
 
 The completion (training target) is exactly the canonical policy output text
 (`PolicyOutput.to_text()`); the goal specification is never part of the prompt.
@@ -68,9 +72,10 @@ def _states_text(states: dict[str, Any]) -> str:
     return " ".join(parts)
 
 
-def _node_line(entity: Entity, category: str, depth: int, kind: str | None, tag: str = "") -> str:
+def _node_line(entity: Entity, category: str, depth: int, link: tuple[str, str] | None, tag: str = "") -> str:
+    """One scene line; `link` is (parent, kind) for a node under a parent, None for a root."""
     default = _DEFAULT_CATEGORY[depth] if depth < len(_DEFAULT_CATEGORY) else "object"
-    parts = [" " * depth + (f"{kind} " if kind else "") + entity.name]
+    parts = [(f"{link[1]} {link[0]}: " if link else "") + entity.name]
     if tag:
         parts.append(tag)
     if category != default:
@@ -89,7 +94,7 @@ def _actor_line(actor: Actor) -> str:
 
 
 def serialize_scene(scene: SceneGraph) -> str:
-    """The scene graph as the compact tree described in the module docstring (deterministic, lossless for
+    """The scene graph as the compact parent-naming tree described in the module docstring (deterministic, lossless for
     names, categories, types, states, in/on links and actors)."""
     entities: list[tuple[Entity, str]] = [
         *((e, "room") for e in scene.rooms),
@@ -113,8 +118,8 @@ def serialize_scene(scene: SceneGraph) -> str:
     lines: list[str] = []
     done: set[str] = set()
 
-    def walk(entity: Entity, category: str, depth: int, kind: str | None, tag: str = "") -> None:
-        stack = [(entity, category, depth, kind, tag)]
+    def walk(entity: Entity, category: str, depth: int, tag: str = "") -> None:
+        stack: list[tuple[Entity, str, int, tuple[str, str] | None, str]] = [(entity, category, depth, None, tag)]
         while stack:  # iterative: a deep (or adversarial) tree cannot hit the recursion limit
             ent, cat, d, k, t = stack.pop()
             if ent.name in done:
@@ -122,16 +127,16 @@ def serialize_scene(scene: SceneGraph) -> str:
             done.add(ent.name)
             lines.append(_node_line(ent, cat, d, k, t))
             kids = children.get(ent.name, [])
-            stack.extend((c, ccat, d + 1, parent_of[c.name][1], "") for c, ccat in reversed(kids))
+            stack.extend((c, ccat, d + 1, parent_of[c.name], "") for c, ccat in reversed(kids))
 
     for entity, category in roots:
         parent = parent_of.get(entity.name)
         tag = f"^{parent[1]}:{parent[0]}" if parent is not None else ""
-        walk(entity, category, 0, None, tag)
+        walk(entity, category, 0, tag)
     for entity, category in entities:  # cycles: nodes never reached from a root
         if entity.name not in done:
             parent = parent_of[entity.name]
-            walk(entity, category, 0, None, f"^{parent[1]}:{parent[0]}")
+            walk(entity, category, 0, f"^{parent[1]}:{parent[0]}")
     lines.extend(_actor_line(a) for a in (*scene.agents, *scene.persons))
     return "\n".join(lines)
 

@@ -78,7 +78,7 @@ def _lines_by_name(text: str) -> dict[str, str]:
     out = {}
     for line in text.splitlines():
         words = line.split()
-        name = words[1] if words[0] in ("in", "on") else words[0]
+        name = words[2] if words[0] in ("in", "on") else words[0]
         assert name not in out, f"{name} serialised twice"
         out[name] = line
     return out
@@ -90,12 +90,13 @@ def test_serialiser_has_every_node_once_with_states_links_and_actors(scene):
     text = serialize_scene(scene)
     lines = _lines_by_name(text)
     assert set(lines) == set(_all_names(scene))
-    assert lines["milk_carton_14"] == "  in milk_carton_14 is_clean can_be_opened"
-    assert lines["refrigerator_5"].startswith(" in refrigerator_5 ") and "!is_open" in lines["refrigerator_5"]
-    assert lines["reading_glasses_18"] == "  in reading_glasses_18 :glasses is_clean"
+    assert lines["milk_carton_14"] == "in refrigerator_5: milk_carton_14 is_clean can_be_opened"
+    assert lines["refrigerator_5"].startswith("in kitchen_1: refrigerator_5 ") and "!is_open" in lines["refrigerator_5"]
+    assert lines["kitchen_1"].startswith("kitchen_1")  # a root names no parent
     assert lines["agent_0"] == "agent_0 at bedroom_3 holds nothing"
     assert lines["person_0"] == "person_0 at living_room_2 holds nothing"
-    # children follow their parent, one level deeper
+    assert ": reading_glasses_18 :glasses is_clean" in lines["reading_glasses_18"]
+    # children follow their parent
     order = list(lines)
     assert order.index("kitchen_1") < order.index("kitchen_counter_4") < order.index("mug_12")
     assert serialize_scene(load_scene(EXAMPLE_SCENE)) == text  # deterministic
