@@ -21,8 +21,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
-from transformers import GenerationConfig
+from transformers import GenerationConfig, LogitsProcessorList
 
+from tgpo_embodied.name_constraint import InstanceNumberConstraint, SceneNames
 from tgpo_embodied.prompt import encode_prompt
 
 
@@ -86,6 +87,7 @@ def generate(
     num_samples: int = 1,
     seed: int = 0,
     batch_size: int = 16,
+    scene_names: Sequence[SceneNames | None] | None = None,
 ) -> list[Completion]:
     """Complete each prompt; returns `num_samples` completions per prompt, grouped by prompt, in order.
 
@@ -93,6 +95,8 @@ def generate(
     `greedy=True` ignores temperature/top_p and `num_samples` copies are identical.
     Sampling is reproducible: the same arguments give the same completions (the global RNG is left untouched).
     Rows are left-padded and decoded `batch_size` sequences at a time.
+    `scene_names`: one per prompt (None for none); where given, instance numbers are limited to the names of
+    that scene (`name_constraint.InstanceNumberConstraint`).
     """
     prompt_list = [prompts] if isinstance(prompts, str) else list(prompts)
     if forced_prefixes is None or isinstance(forced_prefixes, str):
@@ -106,12 +110,18 @@ def generate(
     if not greedy and (temperature <= 0 or not 0 < top_p <= 1):
         raise ValueError("sampling needs temperature > 0 and 0 < top_p <= 1")
 
+    names_list = [None] * len(prompt_list) if scene_names is None else list(scene_names)
+    if len(names_list) != len(prompt_list):
+        raise ValueError(f"{len(names_list)} scene name sets for {len(prompt_list)} prompts")
+
     stops = stop_token_ids(tokenizer)
     pad = _pad_id(tokenizer, stops)
     rows: list[tuple[list[int], list[int], str]] = []
-    for prompt, prefix in zip(prompt_list, prefix_list, strict=True):
+    row_names: list[SceneNames | None] = []
+    for prompt, prefix, names in zip(prompt_list, prefix_list, names_list, strict=True):
         encoded = (encode_prompt(tokenizer, prompt) if prompt else [], _encode(tokenizer, prefix or ""), prefix or "")
         rows.extend([encoded] * num_samples)
+        row_names.extend([names] * num_samples)
 
     config = GenerationConfig(
         max_new_tokens=max_new_tokens,
@@ -132,14 +142,15 @@ def generate(
             torch.manual_seed(seed)
             for start in range(0, len(rows), batch_size):
                 out.extend(_decode_batch(model, tokenizer, rows[start:start + batch_size], config, stops, pad,
-                                         device, max_new_tokens))
+                                         device, max_new_tokens, row_names[start:start + batch_size]))
     finally:
         model.train(was_training)
     return out
 
 
 def _decode_batch(model: Any, tokenizer: Any, rows: list[tuple[list[int], list[int], str]], config: GenerationConfig,
-                  stops: list[int], pad: int, device: torch.device, max_new_tokens: int) -> list[Completion]:
+                  stops: list[int], pad: int, device: torch.device, max_new_tokens: int,
+                  row_names: list[SceneNames | None]) -> list[Completion]:
     inputs = [p + f for p, f, _ in rows]
     width = max(len(x) for x in inputs)
     if width == 0:
@@ -153,8 +164,11 @@ def _decode_batch(model: Any, tokenizer: Any, rows: list[tuple[list[int], list[i
     if max_new_tokens == 0:
         new = torch.zeros((len(inputs), 0), dtype=torch.long)
     else:
+        processors = LogitsProcessorList()
+        if any(names is not None for names in row_names):
+            processors.append(InstanceNumberConstraint(tokenizer, row_names))
         sequences = model.generate(input_ids=ids.to(device), attention_mask=mask.to(device),
-                                   generation_config=config)
+                                   generation_config=config, logits_processor=processors)
         new = sequences[:, width:].cpu()
     stop_set = set(stops)
     completions = []

@@ -13,6 +13,7 @@ from typing import Any
 
 from tgpo_embodied.generation import Completion, generate
 from tgpo_embodied.models import load_model
+from tgpo_embodied.name_constraint import SceneNames
 from tgpo_embodied.policy import PolicyRequest
 from tgpo_embodied.prompt import build_prompt
 
@@ -22,34 +23,39 @@ class LearnedPolicy:
 
     `greedy=True` (evaluation) decodes deterministically; otherwise it samples with
     `temperature`/`top_p`, seeded by `request.seed`, so the same request gives the same text.
+    `ground_numbers=True` limits the instance number after an object type to the numbers of that type in the
+    request's scene (`name_constraint`): the policy still chooses which object, but cannot name one that is
+    not there.
     """
 
     is_oracle = False
 
     def __init__(self, checkpoint_path: str | Path, *, greedy: bool = True, temperature: float = 1.0,
                  top_p: float = 1.0, max_new_tokens: int = 1024, device: str | None = None,
-                 name: str | None = None) -> None:
+                 name: str | None = None, ground_numbers: bool = True) -> None:
         checkpoint = load_model(checkpoint_path, device=device)
         self._init(checkpoint.model, checkpoint.tokenizer, name or Path(str(checkpoint_path)).name, greedy=greedy,
-                   temperature=temperature, top_p=top_p, max_new_tokens=max_new_tokens)
+                   temperature=temperature, top_p=top_p, max_new_tokens=max_new_tokens,
+                   ground_numbers=ground_numbers)
         self.card = checkpoint.card
         #: The checkpoint directory (None for a policy over an in-memory model or a hub id).
         self.path: Path | None = Path(checkpoint_path) if Path(str(checkpoint_path)).is_dir() else None
 
     @classmethod
     def from_model(cls, model: Any, tokenizer: Any, name: str, *, greedy: bool = True, temperature: float = 1.0,
-                   top_p: float = 1.0, max_new_tokens: int = 1024) -> LearnedPolicy:
+                   top_p: float = 1.0, max_new_tokens: int = 1024, ground_numbers: bool = True) -> LearnedPolicy:
         """A policy over an in-memory model (e.g. evaluation during training), without a checkpoint on disk."""
         policy = cls.__new__(cls)
         policy._init(model, tokenizer, name, greedy=greedy, temperature=temperature, top_p=top_p,
-                     max_new_tokens=max_new_tokens)
+                     max_new_tokens=max_new_tokens, ground_numbers=ground_numbers)
         policy.card, policy.path = {}, None
         return policy
 
     def _init(self, model: Any, tokenizer: Any, name: str, *, greedy: bool, temperature: float, top_p: float,
-              max_new_tokens: int) -> None:
+              max_new_tokens: int, ground_numbers: bool) -> None:
         self.model, self.tokenizer, self.name = model, tokenizer, name
         self.greedy, self.temperature, self.top_p, self.max_new_tokens = greedy, temperature, top_p, max_new_tokens
+        self.ground_numbers = ground_numbers
 
     def prompt(self, request: PolicyRequest) -> str:
         """The model's input for a request: instruction and scene only."""
@@ -63,7 +69,8 @@ class LearnedPolicy:
         return generate(self.model, self.tokenizer, [self.prompt(r) for r in requests],
                         forced_prefixes=forced_prefixes, greedy=self.greedy, temperature=self.temperature,
                         top_p=self.top_p, max_new_tokens=self.max_new_tokens, num_samples=num_samples,
-                        seed=requests[0].seed)
+                        seed=requests[0].seed,
+                        scene_names=[SceneNames.of_scene(r.scene) for r in requests] if self.ground_numbers else None)
 
     def propose(self, request: PolicyRequest) -> str:
         """The policy output text for one request (possibly malformed)."""

@@ -37,8 +37,10 @@ def policy_help(allow_random: bool = False) -> str:
             f"ships), 'default' (the shipped learned policy {DEFAULT_CHECKPOINT}), a checkpoint directory{extra}")
 
 
-def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, max_new_tokens: int = 768) -> Any:
-    """The policy `spec` names (see the module docstring); PolicyChoiceError when it names none."""
+def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, max_new_tokens: int = 768,
+                free_numbers: bool = False) -> Any:
+    """The policy `spec` names (see the module docstring); PolicyChoiceError when it names none.
+    `free_numbers` decodes a learned policy without the scene's instance-number constraint (to measure it)."""
     if spec == "reference":
         from tgpo_embodied.reference_policy import ReferencePolicy
 
@@ -65,7 +67,7 @@ def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, 
     from tgpo_embodied.models import ModelUnavailable
 
     try:
-        return LearnedPolicy(target, max_new_tokens=max_new_tokens)
+        return LearnedPolicy(target, max_new_tokens=max_new_tokens, ground_numbers=not free_numbers)
     except (OSError, ValueError, ModelUnavailable) as err:
         raise PolicyChoiceError(f"cannot load the policy checkpoint {target}: {err}") from None
 

@@ -1,0 +1,118 @@
+"""Scene-grounded instance numbers in decoding (`name_constraint`): what the constraint allows after a type,
+inside a number and after a complete name, and that decoding under it only writes names of the scene."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+import torch
+
+from scenes.reader import load_scene
+from tgpo_embodied.generation import generate
+from tgpo_embodied.models import build_tiny_model, train_tokenizer
+from tgpo_embodied.name_constraint import InstanceNumberConstraint, SceneNames
+from tgpo_embodied.prompt import build_prompt, corpus_texts
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLE_SCENE = ROOT / "examples" / "coffee_scene.json"
+EXAMPLE_OUTPUT = ROOT / "examples" / "coffee_output.txt"
+SMALL = {"hidden_size": 32, "num_hidden_layers": 2, "num_attention_heads": 2, "num_key_value_heads": 1,
+         "intermediate_size": 64, "max_position_embeddings": 1024}
+#: Two mugs and a two-digit number, so that both "which number" and "unfinished number" arise.
+NAMES = SceneNames.of(["kitchen_1", "kitchen_counter_4", "mug_12", "mug_3", "agent_0", "sink"])
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return load_scene(EXAMPLE_SCENE)
+
+
+@pytest.fixture(scope="module")
+def tokenizer(scene):
+    reference = EXAMPLE_OUTPUT.read_text(encoding="utf-8")
+    texts = corpus_texts([("bring me the mug", scene, reference)]) + ["mug_12 mug_3 mug_1 mug_5 _1 _2 _3 _5 _12 _123"]
+    return train_tokenizer(texts, vocab_size=800)
+
+
+@pytest.fixture(scope="module")
+def constraint(tokenizer):
+    return InstanceNumberConstraint(tokenizer, [NAMES])
+
+
+def _texts(tokenizer, ids):
+    return {tokenizer.decode([i]) for i in ids}
+
+
+def test_index_of_names():
+    assert NAMES.types == {"kitchen", "kitchen_counter", "mug", "agent"}  # `sink` has no number
+    assert "mug_1" in NAMES.prefixes and "mug_12" in NAMES.names and "mug_1" not in NAMES.names
+
+
+def test_after_a_type_only_numbers_of_that_type(constraint, tokenizer):
+    decision = constraint.allowed_next("1. Pick_up_mug", NAMES)
+    assert decision is not None and decision.only is None
+    forbidden = _texts(tokenizer, decision.forbid)
+    assert {"_5", "_2"} <= forbidden  # no mug_5, no mug_2...
+    assert not {"_1", "_12", "_3"} & forbidden  # ...but mug_12 (or its start mug_1) and mug_3 stay open
+    assert all(re.fullmatch(r"_[0-9]+", t) for t in forbidden)  # nothing but number tokens is touched
+
+
+def test_the_type_at_the_end_of_a_step_is_found(constraint, tokenizer):
+    decision = constraint.allowed_next("1. Pick_up_mug_12_from_kitchen_counter", NAMES)
+    assert decision is not None
+    forbidden = _texts(tokenizer, decision.forbid)
+    assert "_4" not in forbidden and "_3" in forbidden
+
+
+def test_an_unfinished_number_may_only_continue_to_a_name(constraint, tokenizer):
+    decision = constraint.allowed_next("(holding agent_0 mug_1", NAMES)
+    assert decision is not None and decision.only is not None
+    assert _texts(tokenizer, decision.only) == {"2"}
+
+
+def test_a_complete_name_may_end_and_only_digits_towards_another_name_are_forbidden(constraint, tokenizer):
+    decision = constraint.allowed_next("(holding agent_0 mug_12", NAMES)
+    assert decision is not None and decision.only is None
+    assert all(tokenizer.decode([i])[0].isdigit() for i in decision.forbid)
+
+
+def test_other_positions_are_free(constraint):
+    for tail in ("### Subgoal Grounding ###\n1.", "   Subtask goal: ['(holding", "Pick_up_", "mug_99"):
+        assert constraint.allowed_next(tail, NAMES) is None, tail
+
+
+def test_processor_masks_the_scores(constraint, tokenizer):
+    ids = torch.tensor([tokenizer("1. Pick_up_mug", add_special_tokens=False)["input_ids"]])
+    scores = constraint(ids, torch.zeros((1, len(tokenizer))))
+    vocab = tokenizer.get_vocab()
+    assert scores[0, vocab["_5"]] == float("-inf") and scores[0, vocab["_3"]] == 0
+    assert (scores[0] == 0).sum() > len(tokenizer) // 2  # only number tokens were masked
+
+
+def test_decoding_under_the_constraint_writes_a_scene_name(scene, tokenizer):
+    """A model pushed towards writing `_5` after a forced `Pick_up_mug` (a bias on the output layer) writes the
+    unknown `mug_5` unconstrained; under the constraint it writes a mug the scene has, greedy and sampled."""
+    torch.manual_seed(0)
+    model = build_tiny_model(tokenizer, **SMALL)
+    vocab = tokenizer.get_vocab()
+    bias = torch.zeros(len(tokenizer))
+    bias[vocab["_5"]], bias[vocab["_1"]], bias[vocab["2"]] = 60.0, 40.0, 20.0  # _5 first, then _1 then 2
+    model.lm_head.register_forward_hook(lambda _module, _inputs, output: output + bias)
+    prompt = build_prompt("bring me the mug", scene, tokenizer)
+    names = SceneNames.of_scene(scene)
+    assert "mug_12" in names.names and "mug_5" not in names.names
+    free = generate(model, tokenizer, [prompt], forced_prefixes=["1. Pick_up_mug"], max_new_tokens=3)[0]
+    assert free.text.startswith("1. Pick_up_mug_5")
+    for greedy in (True, False):
+        outs = generate(model, tokenizer, [prompt], forced_prefixes=["1. Pick_up_mug"], greedy=greedy,
+                        max_new_tokens=3, num_samples=3, seed=1, scene_names=[names])
+        for out in outs:
+            assert out.text.startswith("1. Pick_up_mug_12"), out.text
+
+
+def test_mismatched_names_are_an_error(scene, tokenizer):
+    model = build_tiny_model(tokenizer, **SMALL)
+    with pytest.raises(ValueError, match="scene name sets"):
+        generate(model, tokenizer, ["a", "b"], scene_names=[None], max_new_tokens=1)
