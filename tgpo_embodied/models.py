@@ -64,7 +64,7 @@ CHAT_TEMPLATE = (
 #: - state flags (words joined by underscores, not followed by a number) keep their space and `!`
 #:   (` is_clean`, ` !is_open`), so a node's states cost a token each;
 #: - instance numbers with their underscore (`_4`), punctuation runs and whitespace as usual.
-#: BPE then merges frequent pieces into single tokens: about 5 tokens per scene node.
+#: BPE then merges frequent pieces into single tokens: about 8 tokens per scene node (7.8 median on test houses).
 _STEP_VERBS = ("Pick_up", "Place", "Hand_over", "Move", "Open", "Close", "Turn_on", "Turn_off", "Light", "Put_out",
                "Fill", "Empty", "Clean", "Dirty", "Heat", "Cool", "Undo", "Make")
 _STEP_CONNECTORS = ("from", "on", "in", "next_to", "to")

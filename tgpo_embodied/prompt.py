@@ -1,8 +1,8 @@
 """The policy prompt: instruction + scene graph as text, the same for every tokenizer and model tier.
 
 The scene is written as a tree in depth-first order, one line per node, each line naming
-the node's parent, so that a 150-node house fits a small context (about 7 tokens per node
-with the tiny tokenizer):
+the node's parent, so that a 150-node house fits a small context (about 8 tokens per node
+with the tiny tokenizer, 7.8 measured on test houses):
 
 ```
 kitchen_1 is_clean require_floor_cleaner

@@ -32,7 +32,8 @@ def scene():
 @pytest.fixture(scope="module")
 def tokenizer(scene):
     reference = EXAMPLE_OUTPUT.read_text(encoding="utf-8")
-    texts = corpus_texts([("bring me the mug", scene, reference)]) + ["mug_12 mug_3 mug_1 mug_5 _1 _2 _3 _5 _12 _123"]
+    numbers = "mug_12 mug_3 mug_1 mug_5 _1 _2 _3 _5 _12 _123"  # so that each is a token of its own
+    texts = [*corpus_texts([("bring me the mug", scene, reference)]), numbers]
     return train_tokenizer(texts, vocab_size=800)
 
 
