@@ -51,6 +51,11 @@ class SFTRunConfig:
     pack_tokens: int = 0
     #: Use only the first N training tasks (None: all).
     limit: int | None = None
+    #: Share of training tasks whose scene is cut to the nodes the reference output needs plus random others,
+    #: `subsample_nodes` = [min, max] nodes in all (`training.augment`): many cheap steps on small houses for
+    #: a small model to learn copying and grounding. 0: every task on its full house.
+    subsample_share: float = 0.0
+    subsample_nodes: list[int] = field(default_factory=lambda: [20, 60])
     seed: int = 0
     logging_steps: int = 10
     save_steps: int = 200
@@ -93,6 +98,11 @@ class SFTRunConfig:
         need(self.dtype in DTYPES, f"dtype must be one of {', '.join(DTYPES)}, got {self.dtype!r}")
         need(self.logging_steps >= 1 and self.save_steps >= 1, "logging_steps and save_steps must be >= 1")
         need(self.limit is None or self.limit >= 1, "limit must be >= 1")
+        need(0 <= self.subsample_share <= 1, f"subsample_share must be in [0, 1], got {self.subsample_share}")
+        need(isinstance(self.subsample_nodes, list | tuple) and len(self.subsample_nodes) == 2
+             and all(isinstance(n, int) for n in self.subsample_nodes)
+             and 1 <= self.subsample_nodes[0] <= self.subsample_nodes[1],
+             f"subsample_nodes must be [min, max] with 1 <= min <= max, got {self.subsample_nodes}")
         need(self.sr_eval_steps >= 0 and self.sr_eval_tasks >= 1, "sr_eval_steps >= 0 and sr_eval_tasks >= 1")
         need(self.vocab_size >= 300, "vocab_size must be >= 300 (256 bytes + specials)")
         need(self.cpu_threads is None or self.cpu_threads >= 1, "cpu_threads must be >= 1 (or null)")
@@ -121,7 +131,7 @@ def config_from_dict(data: Any, *, where: str = "config") -> SFTRunConfig:
     if unknown:
         raise ConfigError(f"{where}: unknown field(s) {', '.join(unknown)}; known: {', '.join(known)}")
     values = dict(data)
-    for key in ("lr", "warmup_ratio", "weight_decay", "epochs", "max_grad_norm"):
+    for key in ("lr", "warmup_ratio", "weight_decay", "epochs", "max_grad_norm", "subsample_share"):
         if isinstance(values.get(key), str):  # YAML reads 5e-6 (no dot) as a string
             try:
                 values[key] = float(values[key])

@@ -270,6 +270,7 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
     from accelerate import PartialState
 
     from tgpo_embodied import models
+    from tgpo_embodied.training.augment import subsample_tasks
     from tgpo_embodied.training.data import encode_tasks, to_dataset
 
     say = log or (lambda m: print(m, file=sys.stderr))
@@ -290,7 +291,9 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
 
     tasks = load_training_tasks(cfg)
     model, tokenizer, base = build_model_and_tokenizer(cfg, tasks, resume_from)
-    encoded = encode_tasks(tasks, tokenizer, max_length=cfg.max_length, overlong=cfg.overlong,
+    examples = subsample_tasks(tasks, cfg.subsample_share, (cfg.subsample_nodes[0], cfg.subsample_nodes[1]),
+                               cfg.seed)
+    encoded = encode_tasks(examples, tokenizer, max_length=cfg.max_length, overlong=cfg.overlong,
                            pack_tokens=cfg.pack_tokens)
     if not encoded.rows:
         raise TrainingError(f"no usable training examples in {len(tasks)} tasks ({encoded.stats()})")
