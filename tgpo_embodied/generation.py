@@ -23,7 +23,7 @@ from typing import Any
 import torch
 from transformers import GenerationConfig, LogitsProcessorList
 
-from tgpo_embodied.name_constraint import InstanceNumberConstraint, SceneNames
+from tgpo_embodied.name_constraint import SceneNameConstraint, SceneNames
 from tgpo_embodied.prompt import encode_prompt
 
 
@@ -95,8 +95,8 @@ def generate(
     `greedy=True` ignores temperature/top_p and `num_samples` copies are identical.
     Sampling is reproducible: the same arguments give the same completions (the global RNG is left untouched).
     Rows are left-padded and decoded `batch_size` sequences at a time.
-    `scene_names`: one per prompt (None for none); where given, instance numbers are limited to the names of
-    that scene (`name_constraint.InstanceNumberConstraint`).
+    `scene_names`: one per prompt (None for none); where given, the object names written are limited to the
+    names of that scene (`name_constraint.SceneNameConstraint`).
     """
     prompt_list = [prompts] if isinstance(prompts, str) else list(prompts)
     if forced_prefixes is None or isinstance(forced_prefixes, str):
@@ -166,7 +166,7 @@ def _decode_batch(model: Any, tokenizer: Any, rows: list[tuple[list[int], list[i
     else:
         processors = LogitsProcessorList()
         if any(names is not None for names in row_names):
-            processors.append(InstanceNumberConstraint(tokenizer, row_names))
+            processors.append(SceneNameConstraint(tokenizer, row_names))
         sequences = model.generate(input_ids=ids.to(device), attention_mask=mask.to(device),
                                    generation_config=config, logits_processor=processors)
         new = sequences[:, width:].cpu()

@@ -23,39 +23,39 @@ class LearnedPolicy:
 
     `greedy=True` (evaluation) decodes deterministically; otherwise it samples with
     `temperature`/`top_p`, seeded by `request.seed`, so the same request gives the same text.
-    `ground_numbers=True` limits the instance number after an object type to the numbers of that type in the
-    request's scene (`name_constraint`): the policy still chooses which object, but cannot name one that is
-    not there.
+    `ground_names=True` limits the object names it writes (goal atom arguments, implicitly related objects,
+    and the instance number after a type in a trace step) to the names of the request's scene
+    (`name_constraint`): the policy still chooses which object, but cannot name one that is not there.
     """
 
     is_oracle = False
 
     def __init__(self, checkpoint_path: str | Path, *, greedy: bool = True, temperature: float = 1.0,
                  top_p: float = 1.0, max_new_tokens: int = 1024, device: str | None = None,
-                 name: str | None = None, ground_numbers: bool = True) -> None:
+                 name: str | None = None, ground_names: bool = True) -> None:
         checkpoint = load_model(checkpoint_path, device=device)
         self._init(checkpoint.model, checkpoint.tokenizer, name or Path(str(checkpoint_path)).name, greedy=greedy,
                    temperature=temperature, top_p=top_p, max_new_tokens=max_new_tokens,
-                   ground_numbers=ground_numbers)
+                   ground_names=ground_names)
         self.card = checkpoint.card
         #: The checkpoint directory (None for a policy over an in-memory model or a hub id).
         self.path: Path | None = Path(checkpoint_path) if Path(str(checkpoint_path)).is_dir() else None
 
     @classmethod
     def from_model(cls, model: Any, tokenizer: Any, name: str, *, greedy: bool = True, temperature: float = 1.0,
-                   top_p: float = 1.0, max_new_tokens: int = 1024, ground_numbers: bool = True) -> LearnedPolicy:
+                   top_p: float = 1.0, max_new_tokens: int = 1024, ground_names: bool = True) -> LearnedPolicy:
         """A policy over an in-memory model (e.g. evaluation during training), without a checkpoint on disk."""
         policy = cls.__new__(cls)
         policy._init(model, tokenizer, name, greedy=greedy, temperature=temperature, top_p=top_p,
-                     max_new_tokens=max_new_tokens, ground_numbers=ground_numbers)
+                     max_new_tokens=max_new_tokens, ground_names=ground_names)
         policy.card, policy.path = {}, None
         return policy
 
     def _init(self, model: Any, tokenizer: Any, name: str, *, greedy: bool, temperature: float, top_p: float,
-              max_new_tokens: int, ground_numbers: bool) -> None:
+              max_new_tokens: int, ground_names: bool) -> None:
         self.model, self.tokenizer, self.name = model, tokenizer, name
         self.greedy, self.temperature, self.top_p, self.max_new_tokens = greedy, temperature, top_p, max_new_tokens
-        self.ground_numbers = ground_numbers
+        self.ground_names = ground_names
 
     def prompt(self, request: PolicyRequest) -> str:
         """The model's input for a request: instruction and scene only."""
@@ -70,7 +70,7 @@ class LearnedPolicy:
                         forced_prefixes=forced_prefixes, greedy=self.greedy, temperature=self.temperature,
                         top_p=self.top_p, max_new_tokens=self.max_new_tokens, num_samples=num_samples,
                         seed=requests[0].seed,
-                        scene_names=[SceneNames.of_scene(r.scene) for r in requests] if self.ground_numbers else None)
+                        scene_names=[SceneNames.of_scene(r.scene) for r in requests] if self.ground_names else None)
 
     def propose(self, request: PolicyRequest) -> str:
         """The policy output text for one request (possibly malformed)."""

@@ -1,21 +1,23 @@
-"""Scene-grounded instance numbers in decoding: after an object's type, only numbers the scene has.
+"""Scene-grounded names in decoding: object names in a policy output can only be names the scene has.
 
-A policy output names objects as `<type>_<number>` (`bowl_66`). A small model writes the
-type it read in the instruction far more reliably than the number, and a wrong number is an
-unknown object that the verifier rejects. This logits processor forbids, at each decoding
-step, the tokens that would turn the trailing name into one that is in no name of the scene:
+A policy output names objects as `<type>_<number>` (`bowl_66`). A small model writes the type it
+read in the instruction far more reliably than the number, and a name the scene does not have is an
+unknown object that the verifier rejects. This logits processor forbids, at each decoding step, the
+tokens that would write such a name:
 
-- after a word run that is a type of the scene (`bowl`, or `kitchen_cabinet` at the end of
-  `Pick_up_bowl_66_from_kitchen_cabinet`), a number token (`_66`, `_6`) must begin the number
-  of a scene object of that type;
-- inside such a number (`bowl_6`), a digit token must continue it towards a scene name, and
-  any other token is allowed only once the name is complete (`bowl_66`).
+- in a goal atom's arguments (`['(holding agent_0 bowl_66)']`) and in the implicitly related
+  objects (`['sink_6']`), where the format says a name stands, the argument being written must stay
+  a prefix of a scene name, and may end (a space, `)` or `'`) only once it is one;
+- elsewhere (trace steps glue names to free-form verbs: `Pick_up_bowl_66_from_kitchen_cabinet_29`),
+  after a word run that is a type of the scene, a number token must begin the number of a scene
+  object of that type, and inside such a number a digit must continue it towards a scene name, and
+  nothing else may follow until the name is complete.
 
-It never touches other positions: the type itself, verbs, predicates, formatting and the
-choice between two objects of the same type stay the model's. Which object is meant is the
-policy's decision; this only keeps it from writing one that does not exist. It is a decoding
-rule (the scores of forbidden tokens become -inf), so greedy and sampled decoding both obey it,
-and a completion decoded under it is always reproducible from the same model and scene.
+The choice between objects (which bowl, a bowl or a mug) stays the model's; this only keeps it from
+writing one that does not exist. Argument positions are recognised when the tokenizer gives the space
+before an argument a token of its own (the tiny tier's does; with others the first token of an argument
+is free and the rest is constrained). It is a decoding rule (forbidden tokens' scores become -inf), so
+greedy and sampled decoding both obey it, reproducibly from the same model and scene.
 """
 
 from __future__ import annotations
@@ -36,8 +38,13 @@ _TAIL_LETTERS = re.compile(r"[A-Za-z]+(?:_[A-Za-z]+)*$")
 _TAIL_NUMBER = re.compile(r"([A-Za-z]+(?:_[A-Za-z]+)*)(_[0-9]*)$")
 _NUMBER_TOKEN = re.compile(r"^_[0-9]+$")
 _DIGIT_TOKEN = re.compile(r"^[0-9]")
-#: How many trailing tokens are decoded to find the name being written (a name is a few tokens).
-_TAIL_TOKENS = 12
+_NAME_CHARS = re.compile(r"^[A-Za-z0-9_]+$")
+#: An atom's argument being written: the last `(` opens `pred arg ... partial` (not the `(not ` wrapper).
+_ATOM_ARGUMENT = re.compile(r"\(([a-z_]+) ((?:[A-Za-z0-9_]+ )*)([A-Za-z0-9_]*)$")
+#: An implicitly related object being written.
+_IMPLICIT_ENTRY = re.compile(r"Implicitly related object: \[(?:'[A-Za-z0-9_]*', )*'([A-Za-z0-9_]*)$")
+#: How many trailing tokens are decoded to find the name being written (an atom with three arguments).
+_TAIL_TOKENS = 48
 
 
 @dataclass(frozen=True)
@@ -69,21 +76,46 @@ def _type_suffixes(word: str, types: frozenset[str]) -> list[str]:
     return [s for i in range(len(parts)) if (s := "_".join(parts[i:])) in types]
 
 
-class InstanceNumberConstraint(LogitsProcessor):
-    """Masks number tokens that would name no object of the row's scene (see the module docstring).
+class SceneNameConstraint(LogitsProcessor):
+    """Masks tokens that would write a name the row's scene does not have (see the module docstring).
 
-    `rows[i]` is the scene of batch row i (None: unconstrained). The tokenizer's number and digit
-    tokens are found once per tokenizer, by their decoded text.
+    `rows[i]` is the scene of batch row i (None: unconstrained). The tokenizer's token classes (numbers,
+    digits, name characters, argument terminators) are found once per tokenizer, by their decoded text.
     """
 
     def __init__(self, tokenizer: Any, rows: Sequence[SceneNames | None]) -> None:
         self.tokenizer = tokenizer
         self.rows = list(rows)
-        self._number_tokens, self._digit_tokens = _number_and_digit_tokens(tokenizer)
+        self._tables = _token_tables(tokenizer)
+        self._number_tokens, self._digit_tokens = self._tables.numbers, self._tables.digits
 
     def allowed_next(self, tail: str, names: SceneNames) -> Decision | None:
         """What the next token may be after the text decoded so far, or None when nothing is constrained
         here. Pure in (tail, names): the unit of the processor, tested on its own."""
+        line = tail.rsplit("\n", 1)[-1]
+        atom = _ATOM_ARGUMENT.search(line)
+        if atom is not None and atom.group(1) != "not":
+            return self._argument(atom.group(3), names, (" ", ")"), allow_close=bool(atom.group(2)))
+        entry = _IMPLICIT_ENTRY.search(line)
+        if entry is not None:
+            return self._argument(entry.group(1), names, ("'",), allow_close=False)
+        return self._in_step(tail, names)
+
+    def _argument(self, partial: str, names: SceneNames, ends: tuple[str, ...], *, allow_close: bool
+                  ) -> Decision | None:
+        """Where the format says a name stands: continue `partial` towards a scene name, or end it when it is
+        one (an empty argument after an earlier one may close the atom)."""
+        if partial and partial not in names.prefixes:
+            return None  # already no scene name: the verifier will say so; nothing to steer
+        keep = [i for i, t in self._tables.name_chars if partial + t in names.prefixes]
+        if partial in names.names:
+            keep += [i for i, t in self._tables.enders if t[0] in ends]
+        elif not partial and allow_close:
+            keep += [i for i, t in self._tables.enders if t[0] == ")"]
+        return Decision(only=keep) if keep else None
+
+    def _in_step(self, tail: str, names: SceneNames) -> Decision | None:
+        """Outside argument positions: only the instance number after a scene type is constrained."""
         number = _TAIL_NUMBER.search(tail)
         if number is not None:
             candidates = [s + number.group(2) for s in _type_suffixes(number.group(1), names.types)]
@@ -132,13 +164,25 @@ class Decision:
     forbid: list[int] = field(default_factory=list)
 
 
+@dataclass(frozen=True)
+class TokenTables:
+    """(id, text) of a tokenizer's tokens by what they can write: an instance number (`_66`), a start with a
+    digit, only name characters (`kitchen_cabinet`, `_4`), or a start with a space, `)` or `'` (what ends an
+    argument)."""
+
+    numbers: list[tuple[int, str]]
+    digits: list[tuple[int, str]]
+    name_chars: list[tuple[int, str]]
+    enders: list[tuple[int, str]]
+
+
 @functools.lru_cache(maxsize=8)
-def _number_and_digit_tokens(tokenizer: Any) -> tuple[list[tuple[int, str]], list[tuple[int, str]]]:
-    """(id, text) of the tokens that are an instance number (`_66`) and of those that start with a digit,
-    found once per tokenizer by decoding the whole vocabulary (a 49k vocabulary takes about a second)."""
+def _token_tables(tokenizer: Any) -> TokenTables:
+    """The tables of `tokenizer`, found once by decoding the whole vocabulary (49k tokens: about a second)."""
     texts = [tokenizer.decode([i]) for i in range(len(tokenizer))]
-    return ([(i, t) for i, t in enumerate(texts) if _NUMBER_TOKEN.match(t)],
-            [(i, t) for i, t in enumerate(texts) if _DIGIT_TOKEN.match(t)])
+    pick = lambda test: [(i, t) for i, t in enumerate(texts) if t and test(t)]  # noqa: E731
+    return TokenTables(numbers=pick(_NUMBER_TOKEN.match), digits=pick(_DIGIT_TOKEN.match),
+                       name_chars=pick(_NAME_CHARS.match), enders=pick(lambda t: t[0] in " )'"))
 
 
-__all__ = ["Decision", "InstanceNumberConstraint", "SceneNames"]
+__all__ = ["Decision", "SceneNameConstraint", "SceneNames", "TokenTables"]

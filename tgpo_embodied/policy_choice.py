@@ -38,9 +38,9 @@ def policy_help(allow_random: bool = False) -> str:
 
 
 def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, max_new_tokens: int = 768,
-                free_numbers: bool = False) -> Any:
+                free_names: bool = False) -> Any:
     """The policy `spec` names (see the module docstring); PolicyChoiceError when it names none.
-    `free_numbers` decodes a learned policy without the scene's instance-number constraint (to measure it)."""
+    `free_names` decodes a learned policy without limiting its object names to the scene's (to measure it)."""
     if spec == "reference":
         from tgpo_embodied.reference_policy import ReferencePolicy
 
@@ -67,7 +67,7 @@ def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, 
     from tgpo_embodied.models import ModelUnavailable
 
     try:
-        return LearnedPolicy(target, max_new_tokens=max_new_tokens, ground_numbers=not free_numbers)
+        return LearnedPolicy(target, max_new_tokens=max_new_tokens, ground_names=not free_names)
     except (OSError, ValueError, ModelUnavailable) as err:
         raise PolicyChoiceError(f"cannot load the policy checkpoint {target}: {err}") from None
 

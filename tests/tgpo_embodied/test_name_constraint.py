@@ -12,7 +12,7 @@ import torch
 from scenes.reader import load_scene
 from tgpo_embodied.generation import generate
 from tgpo_embodied.models import build_tiny_model, train_tokenizer
-from tgpo_embodied.name_constraint import InstanceNumberConstraint, SceneNames
+from tgpo_embodied.name_constraint import SceneNameConstraint, SceneNames
 from tgpo_embodied.prompt import build_prompt, corpus_texts
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -39,7 +39,7 @@ def tokenizer(scene):
 
 @pytest.fixture(scope="module")
 def constraint(tokenizer):
-    return InstanceNumberConstraint(tokenizer, [NAMES])
+    return SceneNameConstraint(tokenizer, [NAMES])
 
 
 def _texts(tokenizer, ids):
@@ -68,20 +68,42 @@ def test_the_type_at_the_end_of_a_step_is_found(constraint, tokenizer):
 
 
 def test_an_unfinished_number_may_only_continue_to_a_name(constraint, tokenizer):
-    decision = constraint.allowed_next("(holding agent_0 mug_1", NAMES)
+    decision = constraint.allowed_next("1. Place_mug_1", NAMES)
     assert decision is not None and decision.only is not None
     assert _texts(tokenizer, decision.only) == {"2"}
 
 
 def test_a_complete_name_may_end_and_only_digits_towards_another_name_are_forbidden(constraint, tokenizer):
-    decision = constraint.allowed_next("(holding agent_0 mug_12", NAMES)
+    decision = constraint.allowed_next("1. Place_mug_12", NAMES)
     assert decision is not None and decision.only is None
     assert all(tokenizer.decode([i])[0].isdigit() for i in decision.forbid)
 
 
 def test_other_positions_are_free(constraint):
-    for tail in ("### Subgoal Grounding ###\n1.", "   Subtask goal: ['(holding", "Pick_up_", "mug_99"):
+    for tail in ("### Subgoal Grounding ###\n1.", "   Subtask goal: ['(holding", "Pick_up_", "mug_99",
+                 "   Subtask goal: ['(not ", "   Subtask goal: ['(holding agent_0 cup"):
         assert constraint.allowed_next(tail, NAMES) is None, tail
+
+
+def test_an_atom_argument_is_a_scene_name(constraint, tokenizer):
+    start = constraint.allowed_next("1. Pick_up_mug_12\n   Subtask goal: ['(holding agent_0 ", NAMES)
+    assert start is not None and start.only is not None
+    texts = _texts(tokenizer, start.only)
+    assert "mug" in texts and "kitchen" in texts and ")']" in texts  # a name starts, or the atom closes
+    assert not {" ", "Pick_up", "\n", "is_clean"} & texts
+    inside = constraint.allowed_next("   Subtask goal: ['(not (is_open kitchen_counter", NAMES)
+    assert inside is not None and _texts(tokenizer, inside.only) <= {"_4", "_", "4"} and inside.only
+    done = constraint.allowed_next("   Subtask goal: ['(holding agent_0 mug_12", NAMES)
+    assert done is not None and ")']" in _texts(tokenizer, done.only) and "_5" not in _texts(tokenizer, done.only)
+    first = constraint.allowed_next("   Subtask goal: ['(holding ", NAMES)
+    assert first is not None and ")']" not in _texts(tokenizer, first.only)  # an atom has an argument
+
+
+def test_an_implicitly_related_object_is_a_scene_name(constraint, tokenizer):
+    decision = constraint.allowed_next("   Implicitly related object: ['kitchen_counter_4', 'mu", NAMES)
+    assert decision is not None and _texts(tokenizer, decision.only) <= {"g", "g_", "g_1", "g_12", "g_3"}
+    closed = constraint.allowed_next("   Implicitly related object: ['mug_3", NAMES)
+    assert closed is not None and any(t.startswith("'") for t in _texts(tokenizer, closed.only))
 
 
 def test_processor_masks_the_scores(constraint, tokenizer):
