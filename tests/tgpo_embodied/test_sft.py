@@ -183,3 +183,16 @@ def test_train_cli_bad_input_exits_2(tmp_path, capsys):
     assert "tgpo data build" in capsys.readouterr().err
     assert main(["train", "sft", "--config", str(good), "--data", str(tmp_path), "--out", str(tmp_path / "o"),
                  "--resume"]) == 2
+
+
+def test_a_run_that_continues_a_tiny_checkpoint_is_the_tiny_tier(tmp_path):
+    from tgpo_embodied.training.sft import _tier
+
+    shipped = tmp_path / "shipped"
+    shipped.mkdir()
+    (shipped / "tgpo_card.json").write_text('{"tier": "tiny"}')
+    trainer_checkpoint = tmp_path / "run" / "checkpoints" / "checkpoint-700"
+    trainer_checkpoint.mkdir(parents=True)
+    (tmp_path / "run" / "config.json").write_text('{"model": "tiny"}')
+    assert _tier("tiny") == "tiny" and _tier(str(shipped)) == "tiny" and _tier(str(trainer_checkpoint)) == "tiny"
+    assert _tier(str(tmp_path / "elsewhere")) == "path" and _tier("Qwen/Qwen2.5-7B") == "path"

@@ -109,6 +109,23 @@ def build_model_and_tokenizer(cfg: SFTRunConfig, tasks: list[Any], resume_from: 
     return checkpoint.model, checkpoint.tokenizer, cfg.model
 
 
+def _tier(model: str) -> str:
+    """The model tier a run trains: the named tier, or, for a run that continues a checkpoint directory, that
+    checkpoint's tier (its card's, or `tiny` for a trainer checkpoint of a tiny run, whose run config says so),
+    else `path`."""
+    if model in ("tiny", "smollm2-135m"):
+        return model
+    base = Path(model)
+    for card, key in ((base / "tgpo_card.json", "tier"), (base.parent.parent / "config.json", "model")):
+        try:
+            value = json.loads(card.read_text(encoding="utf-8")).get(key)
+        except (OSError, ValueError, AttributeError):
+            continue
+        if value in ("tiny", "smollm2-135m"):
+            return str(value)
+    return "path"
+
+
 def _data_seed(data_dir: Path) -> Any:
     for candidate in (data_dir / ".shards" / "config.json", data_dir / "config.json"):
         try:
@@ -340,7 +357,7 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
     if trainer.is_world_process_zero():
         unwrapped = trainer.accelerator.unwrap_model(trainer.model)
         card = {
-            "name": cfg.name, "tier": cfg.model if cfg.model in ("tiny", "smollm2-135m") else "path",
+            "name": cfg.name, "tier": _tier(cfg.model),
             "base_model": base, "stage": "sft",
             "command": command or " ".join(sys.argv),
             "data": str(cfg.data), "data_seed": _data_seed(Path(cfg.data)), "train_seed": cfg.seed,
