@@ -17,9 +17,11 @@ def cmd_train_sft(args: argparse.Namespace) -> int:
     from tgpo_embodied.training.config import ConfigError, load_config
     from tgpo_embodied.training.sft import TrainingError, run_sft
 
+    if args.stop_after is not None and args.stop_after < 1:
+        raise UsageError(f"--stop-after must be >= 1, got {args.stop_after}")
     try:
         cfg = load_config(args.config, data=args.data, out=args.out, max_steps=args.max_steps)
-        result = run_sft(cfg, resume=args.resume, progress=not args.quiet,
+        result = run_sft(cfg, resume=args.resume, progress=not args.quiet, stop_after=args.stop_after,
                          command=" ".join(["tgpo", *sys.argv[1:]]) if sys.argv else None)
     except (ConfigError, TrainingError) as err:
         raise UsageError(str(err)) from None
@@ -50,6 +52,9 @@ def add_train_parser(sub: Any) -> None:
     s.add_argument("--out", help="output folder (overrides the config)")
     s.add_argument("--resume", action="store_true", help="continue from the last checkpoint in the output folder")
     s.add_argument("--max-steps", type=int, help="stop after N optimiser steps (overrides the config)")
+    s.add_argument("--stop-after", type=int, metavar="N",
+                   help="end at optimiser step N with a checkpoint and OUT/final, keeping the learning-rate "
+                        "schedule of the whole run (--max-steps shortens the schedule instead); --resume continues")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_train_sft)
 
