@@ -33,16 +33,16 @@ from transformers import LogitsProcessor
 
 from scenes.graph import SceneGraph
 
-_NAME_RE = re.compile(r"^(.*?)(_[0-9]+)$")
-_TAIL_LETTERS = re.compile(r"[A-Za-z]+(?:_[A-Za-z]+)*$")
-_TAIL_NUMBER = re.compile(r"([A-Za-z]+(?:_[A-Za-z]+)*)(_[0-9]*)$")
-_NUMBER_TOKEN = re.compile(r"^_[0-9]+$")
+_NAME_RE = re.compile(r"^(.*?)(_[0-9]+)\Z")
+_TAIL_LETTERS = re.compile(r"[A-Za-z]+(?:_[A-Za-z]+)*\Z")
+_TAIL_NUMBER = re.compile(r"([A-Za-z]+(?:_[A-Za-z]+)*)(_[0-9]*)\Z")
+_NUMBER_TOKEN = re.compile(r"^_[0-9]+\Z")
 _DIGIT_TOKEN = re.compile(r"^[0-9]")
-_NAME_CHARS = re.compile(r"^[A-Za-z0-9_]+$")
+_NAME_CHARS = re.compile(r"^[A-Za-z0-9_]+\Z")
 #: An atom's argument being written: the last `(` opens `pred arg ... partial` (not the `(not ` wrapper).
-_ATOM_ARGUMENT = re.compile(r"\(([a-z_]+) ((?:[A-Za-z0-9_]+ )*)([A-Za-z0-9_]*)$")
+_ATOM_ARGUMENT = re.compile(r"\(([a-z_]+) ((?:[A-Za-z0-9_]+ )*)([A-Za-z0-9_]*)\Z")
 #: An implicitly related object being written.
-_IMPLICIT_ENTRY = re.compile(r"Implicitly related object: \[(?:'[A-Za-z0-9_]*', )*'([A-Za-z0-9_]*)$")
+_IMPLICIT_ENTRY = re.compile(r"Implicitly related object: \[(?:'[A-Za-z0-9_]*', )*'([A-Za-z0-9_]*)\Z")
 #: How many trailing tokens are decoded to find the name being written (an atom with three arguments).
 _TAIL_TOKENS = 48
 

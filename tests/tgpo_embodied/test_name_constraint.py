@@ -79,6 +79,13 @@ def test_a_complete_name_may_end_and_only_digits_towards_another_name_are_forbid
     assert all(tokenizer.decode([i])[0].isdigit() for i in decision.forbid)
 
 
+def test_a_new_line_after_a_name_is_free(constraint, tokenizer):
+    """After `..._kitchen_counter_4` and a line break the next step's number follows: not a digit of the name."""
+    for tail in ("1. Pick_up_mug_12_from_kitchen_counter_4\n", "   Implicitly related object: ['mug_3']\n"):
+        decision = constraint.allowed_next(tail, NAMES)
+        assert decision is None, (tail, decision)
+
+
 def test_other_positions_are_free(constraint):
     for tail in ("### Subgoal Grounding ###\n1.", "   Subtask goal: ['(holding", "Pick_up_", "mug_99",
                  "   Subtask goal: ['(not ", "   Subtask goal: ['(holding agent_0 cup"):
