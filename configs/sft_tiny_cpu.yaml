@@ -1,11 +1,16 @@
-# SFT of the tiny tier on CPU (2 cores): the shipped checkpoint checkpoints/tgpo-tiny-sft.
+# SFT of the tiny tier on CPU (2 cores), stage 1 of the recipe of the measured checkpoint (README, "The learned
+# policy"): full houses, from scratch (tokenizer trained on the first 5,000 tasks).
 #   tgpo data build --out data --train 20000 --workers 2
-#   tgpo train sft --config configs/sft_tiny_cpu.yaml --data data --out runs/sft-tiny
-# Sizing, measured on 2 idle cores: a task is ~1,060 tokens (an ~860-token prompt, 85% of it the scene at ~5.1
-# tokens per node). `python benchmarks/sft_throughput.py` (same run, medians): one task per row (pack_tokens: 0,
-# batch 1, no padding) 4.0 tasks/s; packing the tasks of a house behind one copy of its scene 3.6 / 3.3 / 4.3 /
-# 4.3 tasks/s at pack_tokens 1536 / 2048 / 3072 / 4096 (the masked attention pays back what the shared scene
-# saves). Inside the trainer 14k tasks x 1 epoch at 3072 took 64 min.
+#   tgpo train sft --config configs/sft_tiny_cpu.yaml --data data --out runs/sft-tiny-stage1 --stop-after 700
+#   then stage 2: configs/sft_tiny_cpu_cuts.yaml
+# The whole schedule is 1,746 steps (12k tasks packed per house into rows of up to 4,096 tokens, ~2.2 s a row);
+# --stop-after 700 keeps it and ends at step 700 (26 min), where the format is learned (97% of its tokens right
+# under teacher forcing) but copying is not (an object's later mentions 24% right). The first run, with the
+# indented scene tree, full houses only (14k tasks, 1,213 steps, 64 min), gave SR 0 on every test split.
+# Throughput, `python benchmarks/sft_throughput.py` (same run, medians, before the scene lines named their parent):
+# one task per row (pack_tokens: 0, batch 1, no padding) 4.0 tasks/s; packing the tasks of a house behind one copy
+# of its scene 3.6 / 3.3 / 4.3 / 4.3 tasks/s at pack_tokens 1536 / 2048 / 3072 / 4096 (the masked attention pays
+# back what the shared scene saves).
 model: tiny
 data: data
 out: runs/sft-tiny
