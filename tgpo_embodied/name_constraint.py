@@ -9,9 +9,11 @@ tokens that would write such a name:
   objects (`['sink_6']`), where the format says a name stands, the argument being written must stay
   a prefix of a scene name, and may end (a space, `)` or `'`) only once it is one;
 - elsewhere (trace steps glue names to free-form verbs: `Pick_up_bowl_66_from_kitchen_cabinet_29`),
-  after a word run that is a type of the scene, a number token must begin the number of a scene
-  object of that type, and inside such a number a digit must continue it towards a scene name, and
-  nothing else may follow until the name is complete.
+  after a word run that is a type of the scene only tokens that lead to a scene name may follow
+  (its number, or the rest of a longer name: `kitchen` -> `kitchen_cabinet_29`), and inside such a
+  number a digit must continue it towards a scene name, and nothing else may follow until the name
+  is complete. In the reference outputs a type in a step is always followed by its number (none of
+  7,798 steps of 1,500 training tasks has one without).
 
 The choice between objects (which bowl, a bowl or a mug) stays the model's; this only keeps it from
 writing one that does not exist. Argument positions are recognised when the tokenizer gives the space
@@ -133,11 +135,10 @@ class SceneNameConstraint(LogitsProcessor):
         types = _type_suffixes(letters.group(0), names.types)
         if not types:
             return None
-        keep = [i for i, t in self._number_tokens if any(s + t in names.prefixes for s in types)]
-        if not keep:
-            return None  # no token spells a valid number here; leave the model its own choice
-        keep_set = set(keep)
-        return Decision(forbid=[i for i, _ in self._number_tokens if i not in keep_set])
+        # A scene type in a step is always followed by its number (or continues to a longer name:
+        # `kitchen` -> `kitchen_cabinet_29`): only tokens that lead to a scene name may follow.
+        keep = [i for i, t in self._tables.name_chars if any(s + t in names.prefixes for s in types)]
+        return Decision(only=keep) if keep else None
 
     def __call__(self, input_ids: torch.LongTensor, scores: torch.FloatTensor) -> torch.FloatTensor:
         for row, names in enumerate(self.rows):

@@ -3,7 +3,6 @@ inside a number and after a complete name, and that decoding under it only write
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import pytest
@@ -51,20 +50,20 @@ def test_index_of_names():
     assert "mug_1" in NAMES.prefixes and "mug_12" in NAMES.names and "mug_1" not in NAMES.names
 
 
-def test_after_a_type_only_numbers_of_that_type(constraint, tokenizer):
+def test_after_a_type_only_its_numbers_or_a_longer_name(constraint, tokenizer):
     decision = constraint.allowed_next("1. Pick_up_mug", NAMES)
-    assert decision is not None and decision.only is None
-    forbidden = _texts(tokenizer, decision.forbid)
-    assert {"_5", "_2"} <= forbidden  # no mug_5, no mug_2...
-    assert not {"_1", "_12", "_3"} & forbidden  # ...but mug_12 (or its start mug_1) and mug_3 stay open
-    assert all(re.fullmatch(r"_[0-9]+", t) for t in forbidden)  # nothing but number tokens is touched
+    assert decision is not None and decision.only is not None
+    allowed = _texts(tokenizer, decision.only)
+    assert {"_1", "_12", "_3"} & allowed and allowed <= {"_", "_1", "_12", "_3"}  # mug_12 or mug_3, nothing else
+    kitchen = _texts(tokenizer, constraint.allowed_next("1. Pick_up_mug_12_from_kitchen", NAMES).only)
+    assert "_1" in kitchen and any(t.startswith("_c") for t in kitchen)  # kitchen_1, or on to kitchen_counter_4
+    assert "_5" not in kitchen and "_from_" not in kitchen
 
 
 def test_the_type_at_the_end_of_a_step_is_found(constraint, tokenizer):
     decision = constraint.allowed_next("1. Pick_up_mug_12_from_kitchen_counter", NAMES)
-    assert decision is not None
-    forbidden = _texts(tokenizer, decision.forbid)
-    assert "_4" not in forbidden and "_3" in forbidden
+    assert decision is not None and decision.only is not None
+    assert _texts(tokenizer, decision.only) <= {"_", "_4"} and "_3" not in _texts(tokenizer, decision.only)
 
 
 def test_an_unfinished_number_may_only_continue_to_a_name(constraint, tokenizer):
@@ -118,7 +117,9 @@ def test_processor_masks_the_scores(constraint, tokenizer):
     scores = constraint(ids, torch.zeros((1, len(tokenizer))))
     vocab = tokenizer.get_vocab()
     assert scores[0, vocab["_5"]] == float("-inf") and scores[0, vocab["_3"]] == 0
-    assert (scores[0] == 0).sum() > len(tokenizer) // 2  # only number tokens were masked
+    assert scores[0, vocab["_from_"]] == float("-inf")  # a type in a step takes its number first
+    ids = torch.tensor([tokenizer("1. Pick_up_", add_special_tokens=False)["input_ids"]])
+    assert (constraint(ids, torch.zeros((1, len(tokenizer))))[0] == 0).all()  # no type yet: nothing masked
 
 
 def test_decoding_under_the_constraint_writes_a_scene_name(scene, tokenizer):
