@@ -38,7 +38,6 @@ from scenes.graph import SceneGraph
 _NAME_RE = re.compile(r"^(.*?)(_[0-9]+)\Z")
 _TAIL_LETTERS = re.compile(r"[A-Za-z]+(?:_[A-Za-z]+)*\Z")
 _TAIL_NUMBER = re.compile(r"([A-Za-z]+(?:_[A-Za-z]+)*)(_[0-9]*)\Z")
-_NUMBER_TOKEN = re.compile(r"^_[0-9]+\Z")
 _DIGIT_TOKEN = re.compile(r"^[0-9]")
 _NAME_CHARS = re.compile(r"^[A-Za-z0-9_]+\Z")
 #: An atom's argument being written: the last `(` opens `pred arg ... partial` (not the `(not ` wrapper).
@@ -89,7 +88,6 @@ class SceneNameConstraint(LogitsProcessor):
         self.tokenizer = tokenizer
         self.rows = list(rows)
         self._tables = _token_tables(tokenizer)
-        self._number_tokens, self._digit_tokens = self._tables.numbers, self._tables.digits
 
     def allowed_next(self, tail: str, names: SceneNames) -> Decision | None:
         """What the next token may be after the text decoded so far, or None when nothing is constrained
@@ -117,17 +115,18 @@ class SceneNameConstraint(LogitsProcessor):
         return Decision(only=keep) if keep else None
 
     def _in_step(self, tail: str, names: SceneNames) -> Decision | None:
-        """Outside argument positions: only the instance number after a scene type is constrained."""
+        """Outside argument positions (names glued into trace steps): after a scene type, a name of the scene
+        must follow through to its number."""
         number = _TAIL_NUMBER.search(tail)
         if number is not None:
             candidates = [s + number.group(2) for s in _type_suffixes(number.group(1), names.types)]
             candidates = [c for c in candidates if c in names.prefixes]
             if not candidates:
                 return None  # not a scene name being written (or already a wrong one): not ours to judge
-            keep = [i for i, t in self._digit_tokens if any(c + t in names.prefixes for c in candidates)]
+            keep = [i for i, t in self._tables.digits if any(c + t in names.prefixes for c in candidates)]
             if any(c in names.names for c in candidates):  # complete: digits only towards a longer name
                 keep_set = set(keep)
-                return Decision(forbid=[i for i, _ in self._digit_tokens if i not in keep_set])
+                return Decision(forbid=[i for i, _ in self._tables.digits if i not in keep_set])
             return Decision(only=keep) if keep else None  # unfinished: only digits that lead to a name
         letters = _TAIL_LETTERS.search(tail)
         if letters is None:
@@ -167,11 +166,9 @@ class Decision:
 
 @dataclass(frozen=True)
 class TokenTables:
-    """(id, text) of a tokenizer's tokens by what they can write: an instance number (`_66`), a start with a
-    digit, only name characters (`kitchen_cabinet`, `_4`), or a start with a space, `)` or `'` (what ends an
-    argument)."""
+    """(id, text) of a tokenizer's tokens by what they can write: a start with a digit, only name characters
+    (`kitchen_cabinet`, `_4`), or a start with a space, `)` or `'` (what ends an argument)."""
 
-    numbers: list[tuple[int, str]]
     digits: list[tuple[int, str]]
     name_chars: list[tuple[int, str]]
     enders: list[tuple[int, str]]
@@ -182,7 +179,7 @@ def _token_tables(tokenizer: Any) -> TokenTables:
     """The tables of `tokenizer`, found once by decoding the whole vocabulary (49k tokens: about a second)."""
     texts = [tokenizer.decode([i]) for i in range(len(tokenizer))]
     pick = lambda test: [(i, t) for i, t in enumerate(texts) if t and test(t)]  # noqa: E731
-    return TokenTables(numbers=pick(_NUMBER_TOKEN.match), digits=pick(_DIGIT_TOKEN.match),
+    return TokenTables(digits=pick(_DIGIT_TOKEN.match),
                        name_chars=pick(_NAME_CHARS.match), enders=pick(lambda t: t[0] in " )'"))
 
 

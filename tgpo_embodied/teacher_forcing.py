@@ -16,7 +16,6 @@ per task, so it is cheap enough to track a training run.
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -128,7 +127,7 @@ def teacher_forced_report(model: Any, tokenizer: Any, tasks: Sequence[Task], *, 
             for cls, loss, ok in zip(classes, nll, right, strict=True):
                 stats[cls].tokens += 1
                 stats[cls].correct += int(ok)
-                stats[cls].nll += loss if math.isfinite(loss) else 0.0
+                stats[cls].nll += loss
             for span in spans:
                 if span.first:
                     inside = [ok for (a, b), ok in zip(encoded["offset_mapping"], right, strict=True)
