@@ -67,8 +67,7 @@ class SceneNames:
     @classmethod
     def of_scene(cls, scene: SceneGraph) -> SceneNames:
         """Every node's name: rooms, furniture, objects, agents and persons."""
-        return cls.of(e.name for e in (*scene.rooms, *scene.furnitures, *scene.objects, *scene.agents,
-                                        *scene.persons))
+        return cls.of(scene.names())
 
 
 def _type_suffixes(word: str, types: frozenset[str]) -> list[str]:

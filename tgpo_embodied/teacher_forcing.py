@@ -113,8 +113,7 @@ def teacher_forced_report(model: Any, tokenizer: Any, tasks: Sequence[Task], *, 
             encoded = tokenizer(completion + end_of_completion(tokenizer), add_special_tokens=False,
                                 return_offsets_mapping=True)
             target = list(encoded["input_ids"])
-            names = (e.name for e in (*task.scene.rooms, *task.scene.furnitures, *task.scene.objects,
-                                      *task.scene.agents, *task.scene.persons))
+            names = task.scene.names()
             spans = name_spans(completion, names)
             classes = token_classes(encoded["offset_mapping"], spans)
             ids = torch.tensor([prompt_ids + target], device=device)

@@ -43,7 +43,7 @@ def names_needed(task: Task) -> set[str]:
     """The scene's names that the reference output or the goal mention (words of the text that are node
     names, and names inside step names such as `Pick_up_bowl_66_from_desk_26`)."""
     nodes = {e.name for e in (*task.scene.rooms, *task.scene.furnitures, *task.scene.objects)}
-    text = " ".join([task.reference_output or "", *(str(c) for c in getattr(task.goal, "conditions", []))])
+    text = " ".join([task.reference_output or "", *(str(c) for c in task.goal.conditions)])
     found = set()
     for word in _WORD.findall(text):
         parts = word.split("_")
