@@ -23,7 +23,8 @@ from typing import Any
 import torch
 from transformers import GenerationConfig, LogitsProcessorList
 
-from tgpo_embodied.name_constraint import SceneNameConstraint, SceneNames
+from tgpo_embodied.format_constraint import OutputConstraint
+from tgpo_embodied.name_constraint import SceneNames
 from tgpo_embodied.prompt import encode_prompt
 
 
@@ -88,6 +89,7 @@ def generate(
     seed: int = 0,
     batch_size: int = 16,
     scene_names: Sequence[SceneNames | None] | None = None,
+    follow_format: bool = False,
 ) -> list[Completion]:
     """Complete each prompt; returns `num_samples` completions per prompt, grouped by prompt, in order.
 
@@ -97,6 +99,8 @@ def generate(
     Rows are left-padded and decoded `batch_size` sequences at a time.
     `scene_names`: one per prompt (None for none); where given, the object names written are limited to the
     names of that scene (`name_constraint.SceneNameConstraint`).
+    `follow_format`: write the paper's output layout (`format_constraint`): the model writes the steps, atoms and
+    objects, the layout around them (numbers, headers, labels, each entry's restated step) is fixed.
     """
     prompt_list = [prompts] if isinstance(prompts, str) else list(prompts)
     if forced_prefixes is None or isinstance(forced_prefixes, str):
@@ -142,7 +146,8 @@ def generate(
             torch.manual_seed(seed)
             for start in range(0, len(rows), batch_size):
                 out.extend(_decode_batch(model, tokenizer, rows[start:start + batch_size], config, stops, pad,
-                                         device, max_new_tokens, row_names[start:start + batch_size]))
+                                         device, max_new_tokens, row_names[start:start + batch_size],
+                                         follow_format))
     finally:
         model.train(was_training)
     return out
@@ -150,7 +155,7 @@ def generate(
 
 def _decode_batch(model: Any, tokenizer: Any, rows: list[tuple[list[int], list[int], str]], config: GenerationConfig,
                   stops: list[int], pad: int, device: torch.device, max_new_tokens: int,
-                  row_names: list[SceneNames | None]) -> list[Completion]:
+                  row_names: list[SceneNames | None], follow_format: bool) -> list[Completion]:
     inputs = [p + f for p, f, _ in rows]
     width = max(len(x) for x in inputs)
     if width == 0:
@@ -165,8 +170,10 @@ def _decode_batch(model: Any, tokenizer: Any, rows: list[tuple[list[int], list[i
         new = torch.zeros((len(inputs), 0), dtype=torch.long)
     else:
         processors = LogitsProcessorList()
-        if any(names is not None for names in row_names):
-            processors.append(SceneNameConstraint(tokenizer, row_names))
+        if follow_format or any(names is not None for names in row_names):
+            starts = [width - len(forced) for _, forced, _ in rows]  # the completion starts with the forced prefix
+            processors.append(OutputConstraint(tokenizer, starts, row_names, stops=stops,
+                                               follow_format=follow_format))
         sequences = model.generate(input_ids=ids.to(device), attention_mask=mask.to(device),
                                    generation_config=config, logits_processor=processors)
         new = sequences[:, width:].cpu()

@@ -26,36 +26,39 @@ class LearnedPolicy:
     `ground_names=True` limits the object names it writes (goal atom arguments, implicitly related objects,
     and the instance number after a type in a trace step) to the names of the request's scene
     (`name_constraint`): the policy still chooses which object, but cannot name one that is not there.
+    `follow_format=True` writes the output's layout for it (`format_constraint`): step numbers, headers, labels
+    and each grounding entry's restated step are fixed, the steps, atoms and objects are the model's.
     """
 
     is_oracle = False
 
     def __init__(self, checkpoint_path: str | Path, *, greedy: bool = True, temperature: float = 1.0,
                  top_p: float = 1.0, max_new_tokens: int = 1024, device: str | None = None,
-                 name: str | None = None, ground_names: bool = True) -> None:
+                 name: str | None = None, ground_names: bool = True, follow_format: bool = True) -> None:
         checkpoint = load_model(checkpoint_path, device=device)
         self._init(checkpoint.model, checkpoint.tokenizer, name or Path(str(checkpoint_path)).name, greedy=greedy,
                    temperature=temperature, top_p=top_p, max_new_tokens=max_new_tokens,
-                   ground_names=ground_names)
+                   ground_names=ground_names, follow_format=follow_format)
         self.card = checkpoint.card
         #: The checkpoint directory (None for a policy over an in-memory model or a hub id).
         self.path: Path | None = Path(checkpoint_path) if Path(str(checkpoint_path)).is_dir() else None
 
     @classmethod
     def from_model(cls, model: Any, tokenizer: Any, name: str, *, greedy: bool = True, temperature: float = 1.0,
-                   top_p: float = 1.0, max_new_tokens: int = 1024, ground_names: bool = True) -> LearnedPolicy:
+                   top_p: float = 1.0, max_new_tokens: int = 1024, ground_names: bool = True,
+                   follow_format: bool = True) -> LearnedPolicy:
         """A policy over an in-memory model (e.g. evaluation during training), without a checkpoint on disk."""
         policy = cls.__new__(cls)
         policy._init(model, tokenizer, name, greedy=greedy, temperature=temperature, top_p=top_p,
-                     max_new_tokens=max_new_tokens, ground_names=ground_names)
+                     max_new_tokens=max_new_tokens, ground_names=ground_names, follow_format=follow_format)
         policy.card, policy.path = {}, None
         return policy
 
     def _init(self, model: Any, tokenizer: Any, name: str, *, greedy: bool, temperature: float, top_p: float,
-              max_new_tokens: int, ground_names: bool) -> None:
+              max_new_tokens: int, ground_names: bool, follow_format: bool) -> None:
         self.model, self.tokenizer, self.name = model, tokenizer, name
         self.greedy, self.temperature, self.top_p, self.max_new_tokens = greedy, temperature, top_p, max_new_tokens
-        self.ground_names = ground_names
+        self.ground_names, self.follow_format = ground_names, follow_format
 
     def prompt(self, request: PolicyRequest) -> str:
         """The model's input for a request: instruction and scene only."""
@@ -70,7 +73,8 @@ class LearnedPolicy:
                         forced_prefixes=forced_prefixes, greedy=self.greedy, temperature=self.temperature,
                         top_p=self.top_p, max_new_tokens=self.max_new_tokens, num_samples=num_samples,
                         seed=requests[0].seed,
-                        scene_names=[SceneNames.of_scene(r.scene) for r in requests] if self.ground_names else None)
+                        scene_names=[SceneNames.of_scene(r.scene) for r in requests] if self.ground_names else None,
+                        follow_format=self.follow_format)
 
     def propose(self, request: PolicyRequest) -> str:
         """The policy output text for one request (possibly malformed)."""

@@ -107,8 +107,9 @@ class SceneNameConstraint(LogitsProcessor):
         if partial and partial not in names.prefixes:
             return None  # already no scene name: the verifier will say so; nothing to steer
         keep = [i for i, t in self._tables.name_chars if partial + t in names.prefixes]
-        if partial in names.names:
-            keep += [i for i, t in self._tables.enders if t[0] in ends]
+        if partial in names.names:  # an ender that runs on into the next argument must start a scene name
+            keep += [i for i, t in self._tables.enders
+                     if t[0] in ends and (t[0] != " " or len(t) == 1 or t[1:] in names.prefixes)]
         elif not partial and allow_close:
             keep += [i for i, t in self._tables.enders if t[0] == ")"]
         return Decision(only=keep) if keep else None
@@ -138,12 +139,16 @@ class SceneNameConstraint(LogitsProcessor):
         keep = [i for i, t in self._tables.name_chars if any(s + t in names.prefixes for s in types)]
         return Decision(only=keep) if keep else None
 
+    def decide(self, ids: torch.LongTensor, names: SceneNames) -> Decision | None:
+        """`allowed_next` after the ids decoded so far (one row)."""
+        tail = self.tokenizer.decode(ids[-_TAIL_TOKENS:].tolist(), skip_special_tokens=True)
+        return self.allowed_next(tail, names)
+
     def __call__(self, input_ids: torch.LongTensor, scores: torch.FloatTensor) -> torch.FloatTensor:
         for row, names in enumerate(self.rows):
             if names is None:
                 continue
-            tail = self.tokenizer.decode(input_ids[row, -_TAIL_TOKENS:].tolist(), skip_special_tokens=True)
-            decision = self.allowed_next(tail, names)
+            decision = self.decide(input_ids[row], names)
             if decision is None:
                 continue
             if decision.only is not None:

@@ -38,9 +38,10 @@ def policy_help(allow_random: bool = False) -> str:
 
 
 def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, max_new_tokens: int = 768,
-                free_names: bool = False) -> Any:
+                free_names: bool = False, free_format: bool = False) -> Any:
     """The policy `spec` names (see the module docstring); PolicyChoiceError when it names none.
-    `free_names` decodes a learned policy without limiting its object names to the scene's (to measure it)."""
+    `free_names` decodes a learned policy without limiting its object names to the scene's, `free_format` without
+    writing the output layout for it (each to measure what that decoding rule adds)."""
     if spec == "reference":
         from tgpo_embodied.reference_policy import ReferencePolicy
 
@@ -67,7 +68,8 @@ def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, 
     from tgpo_embodied.models import ModelUnavailable
 
     try:
-        return LearnedPolicy(target, max_new_tokens=max_new_tokens, ground_names=not free_names)
+        return LearnedPolicy(target, max_new_tokens=max_new_tokens, ground_names=not free_names,
+                              follow_format=not free_format)
     except (OSError, ValueError, ModelUnavailable) as err:
         raise PolicyChoiceError(f"cannot load the policy checkpoint {target}: {err}") from None
 
