@@ -105,6 +105,17 @@ def test_an_atom_argument_is_a_scene_name(constraint, tokenizer):
     assert first is not None and ")']" not in _texts(tokenizer, first.only)  # an atom has an argument
 
 
+def test_an_argument_ends_only_into_a_scene_name(constraint, tokenizer):
+    """After a complete argument, a token that writes the space and runs on must start the next scene name
+    (a ` Pick`-like token would start an argument that no scene has)."""
+    decision = constraint.allowed_next("   Subtask goal: ['(item_on_surface mug_12", NAMES)
+    assert decision is not None and decision.only is not None
+    run_ons = [t for t in _texts(tokenizer, decision.only) if t.startswith(" ") and len(t) > 1]
+    spaced = [t for t in (tokenizer.decode([i]) for i in range(len(tokenizer))) if t.startswith(" ") and len(t) > 1]
+    assert spaced and all(t[1:] in NAMES.prefixes for t in run_ons), run_ons
+    assert " " in _texts(tokenizer, decision.only)
+
+
 def test_an_implicitly_related_object_is_a_scene_name(constraint, tokenizer):
     decision = constraint.allowed_next("   Implicitly related object: ['kitchen_counter_4', 'mu", NAMES)
     assert decision is not None and _texts(tokenizer, decision.only) <= {"g", "g_", "g_1", "g_12", "g_3"}
