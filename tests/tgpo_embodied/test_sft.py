@@ -27,6 +27,7 @@ from tgpo_embodied.training.sft import (
     load_training_tasks,
     make_trainer,
     run_sft,
+    select_tasks,
     sft_arguments,
 )
 from tgpo_embodied.training.state_io import PICKLED
@@ -169,6 +170,21 @@ def test_shipped_configs_load_and_the_paper_batch_is_32_on_any_gpu_count():
         config_from_dict({"model": "tiny", "learning_rate": 1.0})
     with pytest.raises(ConfigError, match="overlong"):
         config_from_dict({"overlong": "wrap"})
+
+
+def test_a_later_stage_trains_on_unseen_tasks_and_replays_some_seen_ones():
+    tasks = list(range(100))
+    chosen = select_tasks(tasks, skip=70, replay=20, seed=3, limit=None)
+    assert len(chosen) == 50 and set(range(70, 100)) <= set(chosen)  # every unseen task
+    assert len(set(chosen) & set(range(70))) == 20 and len(set(chosen)) == 50  # 20 seen ones, none twice
+    assert chosen == select_tasks(tasks, skip=70, replay=20, seed=3, limit=None)  # reproducible
+    assert chosen != sorted(chosen)  # shuffled together
+    assert select_tasks(tasks, skip=70, replay=20, seed=3, limit=10) == chosen[:10]
+    assert select_tasks(tasks, skip=0, replay=0, seed=3, limit=5) == [0, 1, 2, 3, 4]  # the file's order
+    with pytest.raises(ConfigError, match="replay <= skip"):
+        config_from_dict({"model": "tiny", "skip": 5, "replay": 6})
+    stage3 = load_config(ROOT / "configs" / "sft_tiny_cpu_stage3.yaml")
+    assert (stage3.skip, stage3.replay, stage3.model) == (14000, 6000, "runs/sft-tiny/final")
 
 
 def test_train_cli_bad_input_exits_2(tmp_path, capsys):

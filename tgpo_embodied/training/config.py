@@ -49,8 +49,13 @@ class SFTRunConfig:
     #: Pack tasks of the same house behind one copy of its scene, up to this many tokens per row (0: one task
     #: per row). Each task still sees exactly its own prompt (`training.data.encode_tasks`).
     pack_tokens: int = 0
-    #: Use only the first N training tasks (None: all).
+    #: Use only the first N training tasks (None: all), counted after `skip` and `replay`.
     limit: int | None = None
+    #: A later stage's tasks: leave out the file's first `skip` tasks (those an earlier stage trained on), and
+    #: add `replay` of them drawn with `selection_seed`, the two shuffled together (`training.sft.select_tasks`).
+    skip: int = 0
+    replay: int = 0
+    selection_seed: int = 0
     #: Share of training tasks whose scene is cut to the nodes the reference output needs plus random others,
     #: `subsample_nodes` = [min, max] nodes in all (`training.augment`): many cheap steps on small houses for
     #: a small model to learn copying and grounding. 0: every task on its full house.
@@ -98,6 +103,8 @@ class SFTRunConfig:
         need(self.dtype in DTYPES, f"dtype must be one of {', '.join(DTYPES)}, got {self.dtype!r}")
         need(self.logging_steps >= 1 and self.save_steps >= 1, "logging_steps and save_steps must be >= 1")
         need(self.limit is None or self.limit >= 1, "limit must be >= 1")
+        need(self.skip >= 0 and 0 <= self.replay <= self.skip, f"need 0 <= replay <= skip, got replay "
+             f"{self.replay} and skip {self.skip}")
         need(0 <= self.subsample_share <= 1, f"subsample_share must be in [0, 1], got {self.subsample_share}")
         need(isinstance(self.subsample_nodes, list | tuple) and len(self.subsample_nodes) == 2
              and all(isinstance(n, int) for n in self.subsample_nodes)

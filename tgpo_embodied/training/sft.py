@@ -21,9 +21,10 @@ from __future__ import annotations
 
 import json
 import math
+import random
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,6 +58,20 @@ def _resolve(data_dir: Path, name: str) -> Path:
     return path if path.is_absolute() or path.exists() else data_dir / name
 
 
+def select_tasks(tasks: Sequence[Any], *, skip: int, replay: int, seed: int, limit: int | None) -> list[Any]:
+    """The tasks of a stage: those after the first `skip`, plus `replay` of the first `skip` drawn with `seed`,
+    shuffled together with the same generator (without `skip` the file's order is kept); then the first `limit`.
+
+    A later stage continues on tasks an earlier one (trained on the first `skip`) has not seen while it
+    replays some it has, so it neither forgets them nor repeats them all."""
+    if skip == 0:
+        return list(tasks[:limit])
+    rng = random.Random(seed)
+    chosen = list(tasks[skip:]) + rng.sample(list(tasks[:skip]), replay)
+    rng.shuffle(chosen)
+    return chosen[:limit]
+
+
 def load_training_tasks(cfg: SFTRunConfig) -> list[Any]:
     from itertools import islice
 
@@ -66,10 +81,13 @@ def load_training_tasks(cfg: SFTRunConfig) -> list[Any]:
     if not path.is_file():
         raise TrainingError(f"no training file {path}; build the data with 'tgpo data build --out {cfg.data} "
                             f"--train N' or pass --data DIR")
-    try:  # reading stops after `limit` tasks: each reads its scene file, ~6 ms a task
-        return list(islice(iter_tasks(path), cfg.limit))
+    try:  # reading stops after `limit` tasks where it can: each reads its scene file, ~6 ms a task
+        tasks = list(islice(iter_tasks(path), None if cfg.skip else cfg.limit))
     except TaskError as err:
         raise TrainingError(str(err)) from None
+    if cfg.skip >= len(tasks):
+        raise TrainingError(f"skip: {cfg.skip} leaves none of the {len(tasks)} tasks of {path}")
+    return select_tasks(tasks, skip=cfg.skip, replay=cfg.replay, seed=cfg.selection_seed, limit=cfg.limit)
 
 
 def last_checkpoint(out: Path) -> Path | None:
