@@ -6,7 +6,8 @@ output (the learned policy decodes greedily, seeing only the instruction and the
 solves every subgoal with Fast Downward. Reports median and 90th percentile of policy, solving and total
 seconds, the SR of the outputs, and the ratio of the learned policy's median total to the oracle's
 (whose policy time is its own goal-driven search). Target of the learned-policy issue: median total <= 2 s
-per Complex task on 2 CPU cores.
+per Complex task on 2 CPU cores. An infeasible output stops at its first unsolvable subgoal, so while fewer
+than half the outputs are feasible the target is judged on the median over the feasible ones.
 
     python benchmarks/planning_time.py --data data [--split test_complex.jsonl] [--limit 50]
                                        [--policy default] [--json benchmarks/results/planning-time.json]
@@ -49,10 +50,26 @@ def measure(policy, tasks, verifier) -> dict:
         total_s.append(t2 - t0)
         sr.append(result.reward)
         feasible.append(result.feasible)
+    # An infeasible output stops at its first unsolvable subgoal, so its time undercounts a full solve: the
+    # median over feasible outputs (every subgoal solved) is the cost of a plan that works.
+    feasible_total = [t for t, ok in zip(total_s, feasible, strict=True) if ok]
     return {"policy": policy.name, "oracle": policy.is_oracle, "tasks": len(tasks),
             "median_policy_s": statistics.median(policy_s), "median_solve_s": statistics.median(solve_s),
             "median_total_s": statistics.median(total_s), "p90_total_s": _quantile(total_s, 0.9),
+            "median_total_feasible_s": statistics.median(feasible_total) if feasible_total else None,
             "sr": statistics.fmean(sr), "feasible": sum(feasible)}
+
+
+def _verdict(learned: dict) -> str:
+    """The <= 2 s target: on all outputs when most are feasible; else on the feasible ones (at least 5), since
+    failing outputs stop before most planner calls."""
+    if learned["feasible"] * 2 >= learned["tasks"]:
+        return "met" if learned["median_total_s"] <= 2.0 else "NOT met"
+    if learned["feasible"] < 5:
+        return f"not measurable: only {learned['feasible']} of {learned['tasks']} outputs are feasible"
+    met = "met" if learned["median_total_feasible_s"] <= 2.0 else "NOT met"
+    return (f"{met} on the {learned['feasible']} feasible outputs of {learned['tasks']} "
+            f"(median {learned['median_total_feasible_s']:.2f} s)")
 
 
 def main() -> None:
@@ -72,17 +89,16 @@ def main() -> None:
         oracle = measure(make_policy("reference", verifier), tasks, verifier)
     rows = [learned, oracle]
     print(f"\n{args.split}, first {len(tasks)} tasks, {args.threads} torch threads\n")
-    print("| policy | median policy s | median solve s | median total s | p90 total s | SR | feasible |")
-    print("|---|---|---|---|---|---|---|")
+    print("| policy | median policy s | median solve s | median total s | p90 total s | median total s, "
+          "feasible outputs | SR | feasible |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         name = r["policy"]
+        on_feasible = "-" if r["median_total_feasible_s"] is None else f"{r['median_total_feasible_s']:.2f}"
         print(f"| {name} | {r['median_policy_s']:.2f} | {r['median_solve_s']:.2f} | {r['median_total_s']:.2f} | "
-              f"{r['p90_total_s']:.2f} | {r['sr']:.3f} | {r['feasible']}/{r['tasks']} |")
+              f"{r['p90_total_s']:.2f} | {on_feasible} | {r['sr']:.3f} | {r['feasible']}/{r['tasks']} |")
     ratio = learned["median_total_s"] / oracle["median_total_s"] if oracle["median_total_s"] else float("nan")
-    if learned["feasible"] * 2 < learned["tasks"]:  # failing outputs stop before most planner calls
-        verdict = f"not measurable: only {learned['feasible']} of {learned['tasks']} outputs are feasible"
-    else:
-        verdict = "met" if learned["median_total_s"] <= 2.0 else "NOT met"
+    verdict = _verdict(learned)
     print(f"\nlearned / oracle median total: {ratio:.2f}x; target median <= 2 s: {verdict}")
     write_json_atomic(Path(args.json), {"split": args.split, "threads": args.threads, "rows": rows,
                                         "ratio_learned_to_oracle": ratio})
