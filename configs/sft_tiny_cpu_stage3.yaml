@@ -2,7 +2,8 @@
 #   stage 3: tgpo train sft --config configs/sft_tiny_cpu_stage3.yaml --data data --out runs/sft-tiny-stage3
 # It continues stage 2's weights (runs/sft-tiny/final) at half stage 2's learning rate on 12,000 tasks: the
 # 6,000 of a 20,000-task build that stage 2 never saw (it read the first 14,000) and 6,000 of those it did,
-# shuffled together, 90% of them on cut houses. 11,480 steps, ~60 min on 2 cores.
+# shuffled together, 90% of them on cut houses. 11,480 steps, about an hour on 2 idle cores (the measured
+# run: 84 min, sharing them with evaluations), final loss 0.23.
 model: runs/sft-tiny/final
 data: data
 out: runs/sft-tiny-stage3

@@ -2,20 +2,23 @@
 
 The verifier rejects an output whose structure is off, whatever its content: a grounding entry that
 does not restate its trace step word for word, a grounding with fewer entries than the trace has steps,
-a step numbered out of order (`planner.policy_output`). These are most of a small model's failures
-(the tiny SFT policy, greedy, on the test splits: 51 of 118 failed Easy outputs and 89 of 94 failed
-Complex outputs), yet none of them is a decision: given the trace, the text of each entry's first line is
-fixed. This module writes what the format fixes and leaves the model every choice:
+a step numbered out of order, an atom with the wrong number of arguments (`planner.policy_output`).
+These were most of a small model's failures (the stage-2 tiny SFT policy, greedy, on the test splits:
+54 of its 118 failed Easy outputs, 93 of 94 Complex and 68 of 102 Abstract), yet none of them is a
+decision: given the trace, each entry's first line is fixed. This module writes what the layout fixes
+and leaves the model every choice:
 
 ```
 ### Task Decomposition ###          fixed
 1. <step>                           number fixed; the step is the model's
-2. <step>                           ... as many steps as the model writes; after a step, the next number
+2. <step>                           as many steps as the model writes: after a step, the next number
                                     or the blank line that ends the trace
 ### Subgoal Grounding ###           fixed
 1. <step 1, copied>                 fixed: the trace's step 1
-   Subtask goal: [<atoms>]          label fixed; the atoms are the model's (one line, ending `]`)
-   Implicitly related object: [..]  label fixed; the objects are the model's
+   Subtask goal: ['(<p> <a> <b>)']  label, quotes, brackets and separators fixed; the predicate (one of
+                                    the domain's, or `not (`) and the arguments, as many as its arity,
+                                    are the model's; one atom or more
+   Implicitly related object: []    label fixed; the objects (none or more) are the model's
 ...                                 one entry per trace step, then the stop token
 ```
 
