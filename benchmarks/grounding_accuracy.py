@@ -18,7 +18,7 @@ import torch
 from tqdm import tqdm
 
 from tgpo_embodied.models import load_model
-from tgpo_embodied.task import load_tasks, write_json_atomic
+from tgpo_embodied.task import TaskError, load_tasks, write_json_atomic
 from tgpo_embodied.teacher_forcing import TOKEN_CLASSES, teacher_forced_report
 
 
@@ -56,7 +56,10 @@ def main() -> None:
     parser.add_argument("--json", type=Path, help="write the results here (atomically)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    tasks = load_tasks(Path(args.data) / args.split)[: args.limit]
+    try:
+        tasks = load_tasks(Path(args.data) / args.split)[: args.limit]
+    except TaskError as err:
+        raise SystemExit(f"grounding_accuracy: {err}") from None
     results = {}
     for path in args.policy:
         checkpoint = load_model(path)
