@@ -22,6 +22,7 @@ from tgpo_embodied.training.sft import (
     FINAL_DIR,
     LOG_FILE,
     PLOT_FILE,
+    TrainingError,
     build_model_and_tokenizer,
     last_checkpoint,
     load_training_tasks,
@@ -185,6 +186,14 @@ def test_a_later_stage_trains_on_unseen_tasks_and_replays_some_seen_ones():
         config_from_dict({"model": "tiny", "skip": 5, "replay": 6})
     stage3 = load_config(ROOT / "configs" / "sft_tiny_cpu_stage3.yaml")
     assert (stage3.skip, stage3.replay, stage3.model) == (14000, 6000, "runs/sft-tiny/final")
+
+
+def test_a_stage_reads_its_selection_from_the_training_file(data_dir, tmp_path):
+    read = load_training_tasks(micro(data_dir, tmp_path, skip=4, replay=1))
+    every = load_training_tasks(micro(data_dir, tmp_path))
+    assert len(read) == 3 and {t.id for t in every[4:]} <= {t.id for t in read}
+    with pytest.raises(TrainingError, match="skip: 10 leaves none of the 6 tasks"):
+        load_training_tasks(micro(data_dir, tmp_path, skip=10))
 
 
 def test_train_cli_bad_input_exits_2(tmp_path, capsys):

@@ -85,7 +85,7 @@ def load_training_tasks(cfg: SFTRunConfig) -> list[Any]:
         tasks = list(islice(iter_tasks(path), None if cfg.skip else cfg.limit))
     except TaskError as err:
         raise TrainingError(str(err)) from None
-    if cfg.skip >= len(tasks):
+    if cfg.skip and cfg.skip >= len(tasks):
         raise TrainingError(f"skip: {cfg.skip} leaves none of the {len(tasks)} tasks of {path}")
     return select_tasks(tasks, skip=cfg.skip, replay=cfg.replay, seed=cfg.selection_seed, limit=cfg.limit)
 
