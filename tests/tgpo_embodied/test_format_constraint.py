@@ -1,43 +1,22 @@
 """The output layout in decoding (`format_constraint`): what `format_step` fixes and leaves free, that a reference
-output is never masked, and that a model decoding under it writes an output whose structure the parser accepts."""
+output is never masked, and that a model decoding under it writes an output whose structure the parser accepts.
+The example scene, its reference output and a tokenizer trained on them come from conftest.py."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import pytest
 import torch
 
 from planner.policy_output import parse_policy_output
-from scenes.reader import load_scene
 from tgpo_embodied.format_constraint import Free, OutputConstraint, allowed_tokens, format_step
 from tgpo_embodied.generation import generate, stop_token_ids
-from tgpo_embodied.models import build_tiny_model, train_tokenizer
+from tgpo_embodied.models import build_tiny_model
 from tgpo_embodied.name_constraint import SceneNames
-from tgpo_embodied.prompt import build_prompt, corpus_texts
+from tgpo_embodied.prompt import build_prompt
 
-ROOT = Path(__file__).resolve().parents[2]
-EXAMPLE_SCENE = ROOT / "examples" / "coffee_scene.json"
-EXAMPLE_OUTPUT = ROOT / "examples" / "coffee_output.txt"
 SMALL = {"hidden_size": 32, "num_hidden_layers": 2, "num_attention_heads": 2, "num_key_value_heads": 1,
          "intermediate_size": 64, "max_position_embeddings": 2048}
 TRACE = "### Task Decomposition ###\n1. Pick_up_mug_12_from_kitchen_counter_4\n2. Hand_over_mug_12_to_person_0\n"
 GROUNDING = "\n### Subgoal Grounding ###\n1. Pick_up_mug_12_from_kitchen_counter_4\n   Subtask goal: ["
-
-
-@pytest.fixture(scope="module")
-def scene():
-    return load_scene(EXAMPLE_SCENE)
-
-
-@pytest.fixture(scope="module")
-def reference() -> str:
-    return EXAMPLE_OUTPUT.read_text(encoding="utf-8")
-
-
-@pytest.fixture(scope="module")
-def tokenizer(scene, reference):
-    return train_tokenizer(corpus_texts([("bring me the mug", scene, reference)]), vocab_size=800)
 
 
 def _fixed_texts(step) -> set[str]:
@@ -86,12 +65,12 @@ def test_after_the_last_entry_only_the_stop_token(reference):
     assert format_step("Some preamble\n" + reference) is None
 
 
-def test_a_reference_output_is_never_masked(tokenizer, reference):
+def test_a_reference_output_is_never_masked(tokenizer, reference, scene):
     """Token by token, the reference output (negated atoms, several atoms, related objects) stays allowed, and
     about half its tokens are fixed by the layout."""
     stops = stop_token_ids(tokenizer)
     ids = tokenizer(reference, add_special_tokens=False)["input_ids"] + stops[:1]
-    names = SceneNames.of_scene(load_scene(EXAMPLE_SCENE))
+    names = SceneNames.of_scene(scene)
     fixed = 0
     for k, token in enumerate(ids):
         step = format_step(tokenizer.decode(ids[:k], skip_special_tokens=True))

@@ -46,21 +46,6 @@ SMALL = {"hidden_size": 32, "num_hidden_layers": 2, "num_attention_heads": 2, "n
 
 
 @pytest.fixture(scope="module")
-def scene() -> SceneGraph:
-    return load_scene(EXAMPLE_SCENE)
-
-
-@pytest.fixture(scope="module")
-def reference() -> str:
-    return EXAMPLE_OUTPUT.read_text(encoding="utf-8")
-
-
-@pytest.fixture(scope="module")
-def tokenizer(scene, reference):
-    return train_tokenizer(corpus_texts([(INSTRUCTION, scene, reference)]), vocab_size=800)
-
-
-@pytest.fixture(scope="module")
 def model(tokenizer):
     return build_tiny_model(tokenizer, **SMALL)
 
