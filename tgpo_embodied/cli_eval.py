@@ -1,6 +1,6 @@
 """`tgpo eval`: a policy over task files or splits, verified; per-task records, a summary table and plots.
 
-Writes OUT/records.jsonl (one verified output per task and seed), OUT/summary.json (per
+Writes OUT/records.jsonl (one verified output per task and seed, its text included), OUT/summary.json (per
 category: n, sr_mean, sr_std, feas_mean, comp_mean, time_mean_s), OUT/summary.md (the
 paper's table layout) and OUT/plots/sr_vs_*.png; all files are written atomically.
 """

@@ -44,6 +44,8 @@ class EvalRecord:
     scene_nodes: int = 0
     instruction_words: int = 0
     preconditions_per_action: float = 0.0
+    #: The policy's output text, kept so that a failure can be read next to its score.
+    output: str = ""
 
     @property
     def time_s(self) -> float:
@@ -102,7 +104,7 @@ def evaluate_task(task: Task, policy: SubgoalPolicy, verifier: Verifier, seed: i
     nodes = len(task.scene.rooms) + len(task.scene.furnitures) + len(task.scene.objects)
     return EvalRecord(task.id, task.category, seed, s_feas, s_comp, s_feas * s_comp, policy_s, planning_s,
                       errors + list(result.errors), len(result.plan), nodes, len(task.instruction.split()),
-                      preconditions_per_action(result.plan, verifier.domain))
+                      preconditions_per_action(result.plan, verifier.domain), text)
 
 
 def evaluate(tasks: Iterable[Task], policy: SubgoalPolicy, verifier: Verifier, seeds: Sequence[int] = (0,),

@@ -9,6 +9,7 @@ import pytest
 
 from planner.domain import load_domain
 from planner.goals import GoalSpec
+from planner.policy_output import parse_policy_output
 from planner.verifier import Verifier
 from scenes.reader import load_scene
 from tgpo_embodied.baselines import RandomPolicy
@@ -78,6 +79,8 @@ def test_tgpo_eval_writes_records_summary_table_and_plots(tmp_path):
         assert entry["sr_mean"] == 1.0
     lines = (out / "records.jsonl").read_text().splitlines()
     assert len(lines) == 3 and json.loads(lines[0])["s_feas"] == 1.0
+    first = json.loads(lines[0])  # the output itself is kept, to read a failure next to its score
+    assert parse_policy_output(first["output"]).ok and first["output"].startswith("### Task Decomposition ###")
     assert "| reference (oracle) |" in (out / "summary.md").read_text()
     assert sorted(p.name for p in (out / "plots").iterdir()) == [
         "sr_vs_abstraction_ratio.png", "sr_vs_plan_length.png", "sr_vs_preconditions_per_action.png",
