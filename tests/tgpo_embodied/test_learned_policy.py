@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -11,6 +12,7 @@ import torch
 from planner.policy_output import parse_policy_output
 from scenes.graph import SceneGraph
 from scenes.reader import load_scene
+from tgpo_embodied import models
 from tgpo_embodied.generation import generate, stop_token_ids
 from tgpo_embodied.learned_policy import LearnedPolicy
 from tgpo_embodied.models import (
@@ -155,8 +157,68 @@ def test_a_name_is_the_same_tokens_in_scene_step_and_atom_and_a_one_word_type_ma
     for where in (scene_pieces, step_pieces, atom_pieces):
         assert any(where[i:i + 2] == name for i in range(len(where) - 1)), where[:40]
     assert "mug" in pieces("Please bring me the mug.")
-    assert pieces("Pick_up_mug_12_from_kitchen_counter_4")[-2:] == ["kitchen_counter", "_4"]
+    assert pieces("Pick_up_mug_12_from_kitchen_counter_4")[-4:] == ["kitchen", "_", "counter", "_4"]
     assert " !is_open" in scene_pieces  # a negated state is one piece
+
+
+def test_a_many_word_type_is_written_with_the_instruction_tokens_for_its_words(scene, tokenizer):
+    """`kitchen_counter_4` is `kitchen` `_` `counter` `_4` in the scene, a step and an atom, and "the kitchen
+    counter" in a request has the same `kitchen` and `counter` tokens: a type can be copied from the request."""
+    def pieces(text):
+        return [tokenizer.decode([i]) for i in tokenizer(text, add_special_tokens=False)["input_ids"]]
+
+    name = ["kitchen", "_", "counter", "_4"]
+    for text in (serialize_scene(scene), "1. Pick_up_mug_12_from_kitchen_counter_4\n",
+                 "   Subtask goal: ['(item_on_surface mug_12 kitchen_counter_4)']\n"):
+        where = pieces(text)
+        assert any(where[i:i + 4] == name for i in range(len(where) - 3)), where[:40]
+    request = pieces("Put the mug on the kitchen counter.")
+    assert "kitchen" in request and "counter" in request
+    # predicates and states stay one piece each (one token where the vocabulary is large enough): they never
+    # appear in a request, and a node has several
+    def split(text):
+        return [piece for piece, _ in models.pre_tokenizer().pre_tokenize_str(text)]
+
+    assert "item_on_surface" in split("(item_on_surface mug_12 kitchen_counter_4)")
+    assert "Ġcan_be_opened" in split("fridge_2 can_be_opened")  # Ġ: the byte-level space
+
+
+#: The pre-tokenisation before a type was split into its words (a type was one piece, `kitchen_counter`).
+OLD_TYPE_PIECE = r"|[A-Za-z]+(?:_[A-Za-z]+)*(?=_[0-9])"
+NEW_TYPE_PIECES = r"|[A-Za-z]+(?=(?:_[A-Za-z]+)*_[0-9])|_(?=[A-Za-z]+(?:_[A-Za-z]+)*_[0-9])"
+
+
+def test_a_checkpoint_tokenizer_takes_the_current_pretokenisation_with_its_vocabulary(scene, reference,
+                                                                                       monkeypatch):
+    assert NEW_TYPE_PIECES in models._PRETOKEN_PATTERN
+    with monkeypatch.context() as patch:
+        patch.setattr(models, "_PRETOKEN_PATTERN", models._PRETOKEN_PATTERN.replace(NEW_TYPE_PIECES,
+                                                                                    OLD_TYPE_PIECE))
+        old = train_tokenizer(corpus_texts([(INSTRUCTION, scene, reference)]), vocab_size=800)
+    vocab = old.get_vocab()
+    assert [old.decode([i]) for i in old("kitchen_counter_4", add_special_tokens=False)["input_ids"]] == [
+        "kitchen_counter", "_4"]
+    models.use_current_pretokenizer(old)
+    assert old.get_vocab() == vocab  # same ids: the weights still fit
+    ids = old("kitchen_counter_4", add_special_tokens=False)["input_ids"]
+    assert [old.decode([i]) for i in ids] == ["kitchen", "_", "counter", "_4"]
+    text = completion_text(reference)
+    assert old.decode(old(text, add_special_tokens=False)["input_ids"]) == text
+    with tempfile.TemporaryDirectory() as tmp:  # what a training run saves keeps the new pattern
+        old.save_pretrained(tmp)
+        again = models.load_tokenizer(tmp)
+        assert again("kitchen_counter_4", add_special_tokens=False)["input_ids"] == ids
+
+
+def test_another_models_tokenizer_keeps_its_own_pretokenisation():
+    from tokenizers import Tokenizer, pre_tokenizers
+    from tokenizers import models as token_models
+    from transformers import PreTrainedTokenizerFast
+
+    backend = Tokenizer(token_models.BPE())
+    backend.pre_tokenizer = pre_tokenizers.ByteLevel()
+    with pytest.raises(ValueError, match="only a tokenizer trained by tgpo"):
+        models.use_current_pretokenizer(PreTrainedTokenizerFast(tokenizer_object=backend))
 
 
 @pytest.fixture

@@ -77,6 +77,9 @@ class SFTRunConfig:
     vocab_size: int = 6144
     tokenizer_tasks: int = 5000
     tiny: dict[str, Any] = field(default_factory=dict)
+    #: A tiny checkpoint as `model`: go on with this version's pre-tokenisation and the checkpoint's vocabulary
+    #: (`models.use_current_pretokenizer`), e.g. one trained while a type name was a single piece.
+    current_pretokenizer: bool = False
     #: Where `tgpo plan` finds the run by default is a copy the user makes; `name` goes into the model card.
     name: str = "tgpo-sft"
     dataloader_workers: int = 0

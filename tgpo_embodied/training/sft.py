@@ -121,8 +121,12 @@ def build_model_and_tokenizer(cfg: SFTRunConfig, tasks: list[Any], resume_from: 
         return model, tokenizer, "tiny (Qwen2 architecture from config; tokenizer trained on the training corpus)"
     try:
         checkpoint = models.load_model(cfg.model, dtype=dtype)
+        if cfg.current_pretokenizer:
+            models.use_current_pretokenizer(checkpoint.tokenizer)
     except (models.ModelUnavailable, FileNotFoundError) as err:
         raise TrainingError(str(err)) from None
+    except ValueError as err:
+        raise TrainingError(f"current_pretokenizer: {cfg.model}: {err}") from None
     checkpoint.model.train()
     return checkpoint.model, checkpoint.tokenizer, cfg.model
 
