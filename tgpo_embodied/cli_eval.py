@@ -100,12 +100,16 @@ def cmd_eval(args: argparse.Namespace) -> int:
 def _record_in_card(policy: Any, args: argparse.Namespace, summary: dict[str, Any]) -> None:
     """Write this evaluation into the evaluated checkpoint's model card (`measured_results`, keyed by the task
     sets), so the numbers travel with the weights."""
-    from tgpo_embodied.models import update_card
+    from tgpo_embodied.models import CARD_FILE, update_card
 
     path = getattr(policy, "path", None)
     if path is None:
         raise UsageError("--card needs a learned policy loaded from a checkpoint directory")
-    previous = policy.card.get("measured_results")
+    card_file = Path(path) / CARD_FILE  # re-read: another evaluation of the same checkpoint may have written since
+    try:
+        previous = json.loads(card_file.read_text(encoding="utf-8")).get("measured_results")
+    except (OSError, ValueError, AttributeError):
+        previous = policy.card.get("measured_results")
     results = dict(previous) if isinstance(previous, dict) else {}
     command = f"tgpo eval --policy {args.policy or 'default'} --tasks {' '.join(args.tasks)} --seeds {args.seeds}"
     results[" ".join(args.tasks)] = {

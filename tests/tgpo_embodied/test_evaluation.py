@@ -120,3 +120,25 @@ def test_tgpo_eval_card_records_the_results_in_the_checkpoint(tmp_path):
         "easy", "complex", "abstract"}
     assert entry["categories"]["easy"]["sr"] == 0.0  # 4 tokens of an untrained model plan nothing
     assert "measured_results" in (checkpoint / "README.md").read_text()
+
+
+def test_two_evaluations_of_one_checkpoint_both_stay_in_its_card(tmp_path):
+    """Two `tgpo eval --card` runs of the same checkpoint at once (e.g. a split per core): the one that ends last
+    adds its results to what the file holds by then, not to the card it read when it started."""
+    import argparse
+    from types import SimpleNamespace
+
+    from tgpo_embodied.cli_eval import _record_in_card
+    from tgpo_embodied.evaluation import CategorySummary
+    from tgpo_embodied.models import update_card
+
+    path = tmp_path / "ckpt"
+    path.mkdir()
+    (path / "tgpo_card.json").write_text(json.dumps({"name": "micro"}))
+    stale = SimpleNamespace(path=path, card={"name": "micro"})  # loaded before the other run wrote
+    update_card(path, {"measured_results": {"test-complex": {"categories": {"complex": {"sr": 0.5}}}}})
+    summary = {"easy": CategorySummary(n=3, sr_mean=1.0, sr_std=0.0, feas_mean=1.0, comp_mean=1.0, time_mean_s=0.1,
+                                  seeds=1)}
+    _record_in_card(stale, argparse.Namespace(policy=str(path), tasks=["test-easy"], seeds=1, limit=None), summary)
+    card = json.loads((path / "tgpo_card.json").read_text())
+    assert set(card["measured_results"]) == {"test-complex", "test-easy"}
