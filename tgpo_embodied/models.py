@@ -54,12 +54,9 @@ CHAT_TEMPLATE = (
 
 #: Pre-tokenisation, designed so that an object's name is the same tokens wherever it appears, and a
 #: one-word type is the same token as the instruction's word for it (`slippers`):
-#: - a name (words joined by underscores, then `_<number>`) is its words, the underscores between them and its
-#:   number as pieces of their own, and plain words are pieces without their leading space (a space before them
-#:   is a piece of its own): `closet_organizer_61` is `closet` `_` `organizer` `_61` in the scene, in goal atoms
-#:   and in trace steps, and "the closet organizer" in the instruction is `the` ` ` `closet` ` ` `organizer`, so
-#:   a type is written with the instruction's own tokens for its words and a small model can copy it from the
-#:   request (with a type as one token, `closet_organizer`, it has to learn each word pair's link separately);
+#: - names (a word run followed by `_<number>`) and plain words are pieces without their leading space (a
+#:   space before them is a piece of its own), so `slippers_179` is `slippers` `_179` in the scene, in goal
+#:   atoms and in trace steps, and "the slippers" in the instruction is `the` ` ` `slippers`;
 #: - a trace step's verb and connectors are pieces of their own (` Pick_up_`, `_from_`, `_next_to_`), so
 #:   `Pick_up_tea_bag_103_from_cabinet_52` is ` Pick_up_` `tea_bag` `_103` `_from_` `cabinet` `_52`;
 #: - a scene line's break, link kind and the space after it are one piece (`\non `), and so is the `: `
@@ -67,18 +64,34 @@ CHAT_TEMPLATE = (
 #: - state flags (words joined by underscores, not followed by a number) keep their space and `!`
 #:   (` is_clean`, ` !is_open`), so a node's states cost a token each;
 #: - instance numbers with their underscore (`_4`), punctuation runs and whitespace as usual.
-#: BPE then merges frequent pieces into single tokens: about 9 tokens per scene node (9.2 median on test houses;
-#: 7.8 when a type was one piece).
+#: BPE then merges frequent pieces into single tokens: about 8 tokens per scene node (7.8 median on test houses).
+#:
+#: That is `whole-types`, the default and the shipped checkpoint's. `type-words` differs in one rule: a name's
+#: type is its words and the underscores between them (`closet` `_` `organizer` `_61`), so that a many-word type
+#: is written with the instruction's tokens for its words ("the closet organizer"); 9.2 tokens per node. Measured
+#: (README, "The learned policy"), switching a trained checkpoint to it for an hour of training lost SR.
 _STEP_VERBS = ("Pick_up", "Place", "Hand_over", "Move", "Open", "Close", "Turn_on", "Turn_off", "Light", "Put_out",
                "Fill", "Empty", "Clean", "Dirty", "Heat", "Cool", "Undo", "Make")
 _STEP_CONNECTORS = ("from", "on", "in", "next_to", "to")
-_PRETOKEN_PATTERN = (r" ?(?:" + "|".join(_STEP_VERBS) + r")_(?=[a-z])"
-                     r"|_(?:" + "|".join(_STEP_CONNECTORS) + r")_(?=[A-Za-z])"
-                     r"|\n *(?:in|on) (?=\S)|: (?=\S)"
-                     r"|[A-Za-z]+(?=(?:_[A-Za-z]+)*_[0-9])|_(?=[A-Za-z]+(?:_[A-Za-z]+)*_[0-9])"
-                     r"| ?!?(?>[A-Za-z]+(?:_[A-Za-z]+)+)(?!_[0-9])"
-                     r"| ?![A-Za-z]+"
-                     r"|[A-Za-z]+|_?[0-9]+| ?[^\sA-Za-z0-9!]+| ?!|\s+(?!\S)|\s+")
+_TYPE_PIECES = {
+    "whole-types": r"[A-Za-z]+(?:_[A-Za-z]+)*(?=_[0-9])",
+    "type-words": r"[A-Za-z]+(?=(?:_[A-Za-z]+)*_[0-9])|_(?=[A-Za-z]+(?:_[A-Za-z]+)*_[0-9])",
+}
+
+
+def _pretoken_pattern(type_pieces: str) -> str:
+    return (r" ?(?:" + "|".join(_STEP_VERBS) + r")_(?=[a-z])"
+            r"|_(?:" + "|".join(_STEP_CONNECTORS) + r")_(?=[A-Za-z])"
+            r"|\n *(?:in|on) (?=\S)|: (?=\S)"
+            r"|" + type_pieces +
+            r"| ?!?(?>[A-Za-z]+(?:_[A-Za-z]+)+)(?!_[0-9])"
+            r"| ?![A-Za-z]+"
+            r"|[A-Za-z]+|_?[0-9]+| ?[^\sA-Za-z0-9!]+| ?!|\s+(?!\S)|\s+")
+
+
+#: The pre-tokenisations a tiny tokenizer can have, by name (`train_tokenizer`, `set_pretokenization`).
+PRETOKENIZATIONS: dict[str, str] = {name: _pretoken_pattern(pieces) for name, pieces in _TYPE_PIECES.items()}
+DEFAULT_PRETOKENIZATION = "whole-types"
 
 DEFAULT_VOCAB_SIZE = 6144
 
@@ -111,39 +124,43 @@ class ModelUnavailable(RuntimeError):
 
 # --------------------------------------------------------------------------- tokenizer
 
-def pre_tokenizer() -> Any:
-    """The pre-tokenisation above: the pattern's pieces, then bytes (so any text round-trips)."""
+def pre_tokenizer(name: str = DEFAULT_PRETOKENIZATION) -> Any:
+    """The pre-tokenisation `name` (see PRETOKENIZATIONS): the pattern's pieces, then bytes (so any text
+    round-trips). An unknown name is a ValueError naming the known ones."""
+    if name not in PRETOKENIZATIONS:
+        raise ValueError(f"unknown pre-tokenisation {name!r}; known: {', '.join(PRETOKENIZATIONS)}")
     return pre_tokenizers.Sequence([
-        pre_tokenizers.Split(Regex(_PRETOKEN_PATTERN), behavior="isolated"),
+        pre_tokenizers.Split(Regex(PRETOKENIZATIONS[name]), behavior="isolated"),
         pre_tokenizers.ByteLevel(add_prefix_space=False, use_regex=False),
     ])
 
 
-def use_current_pretokenizer(tokenizer: Any) -> Any:
-    """`tokenizer` (one `train_tokenizer` made, in place) with this version's pre-tokenisation.
+def set_pretokenization(tokenizer: Any, name: str) -> Any:
+    """`tokenizer` (one `train_tokenizer` made, changed in place) with the pre-tokenisation `name`.
 
-    The vocabulary and its ids stay, so a checkpoint trained with an older pattern can go on training with its
-    weights: a piece the new pattern splits (`closet_organizer` into `closet` `_` `organizer`) is then written with
-    tokens it already has, and the merged token is no longer produced. Only byte-level BPE tokenizers of ours
-    qualify; another model's tokenizer is a ValueError (its own pre-tokenisation is part of its pretraining)."""
+    The vocabulary and its ids stay, so a checkpoint can go on training with its weights under another
+    pattern: a piece `type-words` splits (`closet_organizer` into `closet` `_` `organizer`) is then written with
+    tokens the vocabulary already has, and the merged token is no longer produced. Only our byte-level BPE
+    tokenizers qualify; another model's is a ValueError (its pre-tokenisation is part of its pretraining)."""
     backend = getattr(tokenizer, "backend_tokenizer", None)
     pattern = json.loads(backend.to_str()).get("pre_tokenizer") if backend is not None else None
-    if "Hand_over" not in json.dumps(pattern):  # every version of our pattern names the step verbs
-        raise ValueError("only a tokenizer trained by tgpo (its pre-tokeniser names the step verbs) can take the "
-                         "current pre-tokenisation")
-    backend.pre_tokenizer = pre_tokenizer()
+    if "Hand_over" not in json.dumps(pattern):  # every pattern of ours names the step verbs
+        raise ValueError("only a tokenizer trained by tgpo (its pre-tokeniser names the step verbs) can change "
+                         "its pre-tokenisation")
+    backend.pre_tokenizer = pre_tokenizer(name)
     return tokenizer
 
 
 def train_tokenizer(texts: Iterable[str], vocab_size: int = DEFAULT_VOCAB_SIZE, *, min_frequency: int = 2,
-                    model_max_length: int = 4096) -> PreTrainedTokenizerFast:
+                    model_max_length: int = 4096,
+                    pretokenization: str = DEFAULT_PRETOKENIZATION) -> PreTrainedTokenizerFast:
     """A byte-level BPE tokenizer trained on `texts`, with ChatML special tokens and chat template.
 
     Every byte is in the alphabet, so any text round-trips (`decode(encode(t)) == t`).
     eos is `<|im_end|>` (the end of an assistant turn), pad `<|pad|>`; there is no bos.
     """
     tok = Tokenizer(models.BPE())
-    tok.pre_tokenizer = pre_tokenizer()
+    tok.pre_tokenizer = pre_tokenizer(pretokenization)
     tok.decoder = decoders.ByteLevel()
     trainer = trainers.BpeTrainer(vocab_size=vocab_size, min_frequency=min_frequency,
                                   special_tokens=list(SPECIAL_TOKENS),
@@ -390,7 +407,8 @@ def load_model(spec: str | Path, *, device: str | torch.device | None = None, dt
     return Checkpoint(model=model, tokenizer=tokenizer, card={}, path=None)
 
 
-__all__ = ["CHAT_TEMPLATE", "DEFAULT_VOCAB_SIZE", "SMOLLM2_NAME", "SPECIAL_TOKENS", "TINY_CONFIG", "Checkpoint",
-           "ModelUnavailable", "build_tiny_model", "cache_dir", "load_checkpoint", "load_model", "load_tokenizer",
-           "parameter_count", "pre_tokenizer", "save_checkpoint", "smollm2_checkpoint", "smollm2_gguf_path",
-           "tiny_config", "train_tokenizer", "update_card", "use_current_pretokenizer"]
+__all__ = ["CHAT_TEMPLATE", "DEFAULT_PRETOKENIZATION", "DEFAULT_VOCAB_SIZE", "PRETOKENIZATIONS", "SMOLLM2_NAME",
+           "SPECIAL_TOKENS", "TINY_CONFIG", "Checkpoint", "ModelUnavailable", "build_tiny_model", "cache_dir",
+           "load_checkpoint", "load_model", "load_tokenizer", "parameter_count", "pre_tokenizer", "save_checkpoint",
+           "set_pretokenization", "smollm2_checkpoint", "smollm2_gguf_path", "tiny_config", "train_tokenizer",
+           "update_card"]

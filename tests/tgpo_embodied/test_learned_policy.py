@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 import tempfile
 from pathlib import Path
@@ -157,13 +158,16 @@ def test_a_name_is_the_same_tokens_in_scene_step_and_atom_and_a_one_word_type_ma
     for where in (scene_pieces, step_pieces, atom_pieces):
         assert any(where[i:i + 2] == name for i in range(len(where) - 1)), where[:40]
     assert "mug" in pieces("Please bring me the mug.")
-    assert pieces("Pick_up_mug_12_from_kitchen_counter_4")[-4:] == ["kitchen", "_", "counter", "_4"]
+    assert pieces("Pick_up_mug_12_from_kitchen_counter_4")[-2:] == ["kitchen_counter", "_4"]
     assert " !is_open" in scene_pieces  # a negated state is one piece
 
 
-def test_a_many_word_type_is_written_with_the_instruction_tokens_for_its_words(scene, tokenizer):
-    """`kitchen_counter_4` is `kitchen` `_` `counter` `_4` in the scene, a step and an atom, and "the kitchen
-    counter" in a request has the same `kitchen` and `counter` tokens: a type can be copied from the request."""
+def test_type_words_writes_a_many_word_type_with_the_instruction_tokens_for_its_words(scene, reference):
+    """`type-words`: `kitchen_counter_4` is `kitchen` `_` `counter` `_4` in the scene, a step and an atom, and
+    "the kitchen counter" in a request has the same `kitchen` and `counter` tokens."""
+    tokenizer = train_tokenizer(corpus_texts([(INSTRUCTION, scene, reference)]), vocab_size=800,
+                                pretokenization="type-words")
+
     def pieces(text):
         return [tokenizer.decode([i]) for i in tokenizer(text, add_special_tokens=False)["input_ids"]]
 
@@ -176,38 +180,26 @@ def test_a_many_word_type_is_written_with_the_instruction_tokens_for_its_words(s
     assert "kitchen" in request and "counter" in request
     # predicates and states stay one piece each (one token where the vocabulary is large enough): they never
     # appear in a request, and a node has several
-    def split(text):
-        return [piece for piece, _ in models.pre_tokenizer().pre_tokenize_str(text)]
-
-    assert "item_on_surface" in split("(item_on_surface mug_12 kitchen_counter_4)")
-    assert "Ġcan_be_opened" in split("fridge_2 can_be_opened")  # Ġ: the byte-level space
-
-
-#: The pre-tokenisation before a type was split into its words (a type was one piece, `kitchen_counter`).
-OLD_TYPE_PIECE = r"|[A-Za-z]+(?:_[A-Za-z]+)*(?=_[0-9])"
-NEW_TYPE_PIECES = r"|[A-Za-z]+(?=(?:_[A-Za-z]+)*_[0-9])|_(?=[A-Za-z]+(?:_[A-Za-z]+)*_[0-9])"
+    split = [piece for piece, _ in models.pre_tokenizer("type-words").pre_tokenize_str(
+        "(item_on_surface mug_12 kitchen_counter_4) fridge_2 can_be_opened")]
+    assert "item_on_surface" in split and "Ġcan_be_opened" in split  # Ġ: the byte-level space
+    with pytest.raises(ValueError, match="unknown pre-tokenisation 'words'; known: whole-types, type-words"):
+        models.pre_tokenizer("words")
 
 
-def test_a_checkpoint_tokenizer_takes_the_current_pretokenisation_with_its_vocabulary(scene, reference,
-                                                                                       monkeypatch):
-    assert NEW_TYPE_PIECES in models._PRETOKEN_PATTERN
-    with monkeypatch.context() as patch:
-        patch.setattr(models, "_PRETOKEN_PATTERN", models._PRETOKEN_PATTERN.replace(NEW_TYPE_PIECES,
-                                                                                    OLD_TYPE_PIECE))
-        old = train_tokenizer(corpus_texts([(INSTRUCTION, scene, reference)]), vocab_size=800)
-    vocab = old.get_vocab()
-    assert [old.decode([i]) for i in old("kitchen_counter_4", add_special_tokens=False)["input_ids"]] == [
-        "kitchen_counter", "_4"]
-    models.use_current_pretokenizer(old)
-    assert old.get_vocab() == vocab  # same ids: the weights still fit
-    ids = old("kitchen_counter_4", add_special_tokens=False)["input_ids"]
-    assert [old.decode([i]) for i in ids] == ["kitchen", "_", "counter", "_4"]
+def test_a_checkpoint_tokenizer_changes_its_pretokenisation_and_keeps_its_vocabulary(tokenizer, reference):
+    vocab = tokenizer.get_vocab()
+    trained = tokenizer("kitchen_counter_4", add_special_tokens=False)["input_ids"]
+    changed = models.set_pretokenization(copy.deepcopy(tokenizer), "type-words")
+    assert changed.get_vocab() == vocab  # same ids: the weights still fit
+    ids = changed("kitchen_counter_4", add_special_tokens=False)["input_ids"]
+    assert [changed.decode([i]) for i in ids] == ["kitchen", "_", "counter", "_4"] != [
+        tokenizer.decode([i]) for i in trained]
     text = completion_text(reference)
-    assert old.decode(old(text, add_special_tokens=False)["input_ids"]) == text
+    assert changed.decode(changed(text, add_special_tokens=False)["input_ids"]) == text
     with tempfile.TemporaryDirectory() as tmp:  # what a training run saves keeps the new pattern
-        old.save_pretrained(tmp)
-        again = models.load_tokenizer(tmp)
-        assert again("kitchen_counter_4", add_special_tokens=False)["input_ids"] == ids
+        changed.save_pretrained(tmp)
+        assert models.load_tokenizer(tmp)("kitchen_counter_4", add_special_tokens=False)["input_ids"] == ids
 
 
 def test_another_models_tokenizer_keeps_its_own_pretokenisation():
@@ -218,7 +210,15 @@ def test_another_models_tokenizer_keeps_its_own_pretokenisation():
     backend = Tokenizer(token_models.BPE())
     backend.pre_tokenizer = pre_tokenizers.ByteLevel()
     with pytest.raises(ValueError, match="only a tokenizer trained by tgpo"):
-        models.use_current_pretokenizer(PreTrainedTokenizerFast(tokenizer_object=backend))
+        models.set_pretokenization(PreTrainedTokenizerFast(tokenizer_object=backend), "type-words")
+
+
+def test_the_config_knows_the_same_pretokenisations_as_the_models():
+    from tgpo_embodied.training.config import PRETOKENIZATION_NAMES, ConfigError, config_from_dict
+
+    assert tuple(models.PRETOKENIZATIONS) == PRETOKENIZATION_NAMES
+    with pytest.raises(ConfigError, match="pretokenization must be one of whole-types, type-words"):
+        config_from_dict({"pretokenization": "words"}).validate()
 
 
 @pytest.fixture

@@ -18,6 +18,8 @@ from typing import Any
 MODEL_TIERS = ("tiny", "smollm2-135m")
 OVERLONG = ("drop", "truncate")
 DTYPES = ("fp32", "bf16", "fp16")
+#: `models.PRETOKENIZATIONS`' names, repeated so that reading a config does not import transformers.
+PRETOKENIZATION_NAMES = ("whole-types", "type-words")
 
 
 class ConfigError(ValueError):
@@ -77,9 +79,10 @@ class SFTRunConfig:
     vocab_size: int = 6144
     tokenizer_tasks: int = 5000
     tiny: dict[str, Any] = field(default_factory=dict)
-    #: A tiny checkpoint as `model`: go on with this version's pre-tokenisation and the checkpoint's vocabulary
-    #: (`models.use_current_pretokenizer`), e.g. one trained while a type name was a single piece.
-    current_pretokenizer: bool = False
+    #: The tiny tokenizer's pre-tokenisation (`models.PRETOKENIZATIONS`): for `tiny`, the new tokenizer's (null:
+    #: `whole-types`); for a checkpoint of ours, a pattern to go on training under with its vocabulary and ids
+    #: (`models.set_pretokenization`; null: keep the checkpoint's).
+    pretokenization: str | None = None
     #: Where `tgpo plan` finds the run by default is a copy the user makes; `name` goes into the model card.
     name: str = "tgpo-sft"
     dataloader_workers: int = 0
@@ -117,6 +120,9 @@ class SFTRunConfig:
         need(self.vocab_size >= 300, "vocab_size must be >= 300 (256 bytes + specials)")
         need(self.cpu_threads is None or self.cpu_threads >= 1, "cpu_threads must be >= 1 (or null)")
         need(isinstance(self.tiny, dict), "tiny: must be a mapping of Qwen2 config overrides")
+        need(self.pretokenization is None or self.pretokenization in PRETOKENIZATION_NAMES,
+             f"pretokenization must be one of {', '.join(PRETOKENIZATION_NAMES)} (or null), got "
+             f"{self.pretokenization!r}")
         return self
 
     def accumulation_for(self, world_size: int) -> int:

@@ -113,7 +113,8 @@ def build_model_and_tokenizer(cfg: SFTRunConfig, tasks: list[Any], resume_from: 
             from tgpo_embodied.training.data import tokenizer_corpus
 
             tokenizer = models.train_tokenizer(tokenizer_corpus(tasks, cfg.tokenizer_tasks), vocab_size=cfg.vocab_size,
-                                               model_max_length=max(cfg.max_length, 4096))
+                                               model_max_length=max(cfg.max_length, 4096),
+                                               pretokenization=cfg.pretokenization or models.DEFAULT_PRETOKENIZATION)
         overrides = dict(cfg.tiny)
         overrides.setdefault("max_position_embeddings", max(cfg.max_length, models.TINY_CONFIG[
             "max_position_embeddings"]))
@@ -121,12 +122,12 @@ def build_model_and_tokenizer(cfg: SFTRunConfig, tasks: list[Any], resume_from: 
         return model, tokenizer, "tiny (Qwen2 architecture from config; tokenizer trained on the training corpus)"
     try:
         checkpoint = models.load_model(cfg.model, dtype=dtype)
-        if cfg.current_pretokenizer:
-            models.use_current_pretokenizer(checkpoint.tokenizer)
+        if cfg.pretokenization is not None:
+            models.set_pretokenization(checkpoint.tokenizer, cfg.pretokenization)
     except (models.ModelUnavailable, FileNotFoundError) as err:
         raise TrainingError(str(err)) from None
     except ValueError as err:
-        raise TrainingError(f"current_pretokenizer: {cfg.model}: {err}") from None
+        raise TrainingError(f"pretokenization: {cfg.model}: {err}") from None
     checkpoint.model.train()
     return checkpoint.model, checkpoint.tokenizer, cfg.model
 

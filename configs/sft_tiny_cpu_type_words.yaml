@@ -1,14 +1,16 @@
-# SFT of the tiny tier on CPU (2 cores), stage 4 of the recipe of the measured checkpoint (README, "The learned
-# policy"): stage 3's weights and vocabulary with this version's pre-tokenisation, where an object's type is its
-# words (`closet` `_` `organizer` `_61`, the instruction's own tokens) instead of one token (`closet_organizer`).
-#   tgpo train sft --config configs/sft_tiny_cpu_stage4_words.yaml --data data --out runs/sft-tiny-stage4
+# An experiment on the tiny tier's recipe (README, "The learned policy"), not part of the shipped checkpoint's:
+# stage 3's weights and vocabulary under the `type-words` pre-tokenisation, where an object's type is its words
+# (`closet` `_` `organizer` `_61`, the instruction's own tokens) instead of one token (`closet_organizer`).
+#   tgpo train sft --config configs/sft_tiny_cpu_type_words.yaml --data data --out runs/sft-tiny-type-words
 # The tasks: 10,000 drawn from the whole 20k training file (the second half's, plus half as many of the first
-# half's, shuffled), 90% of them on cut houses. The model has to re-learn how names are written, so this stage
-# starts at stage 3's learning rate with a longer warm-up.
+# half's, shuffled), 90% of them on cut houses; stage 3's learning rate with a longer warm-up.
+# Measured: 9,626 steps, 55 min on 2 cores, final loss 0.24; SR 17.8 / 9.6 / 12.1% (Easy / Complex /
+# Abstract), feasible 73.3 / 45.7 / 68.5%, against stage 3's 31.8 / 14.7 / 18.8%: an hour does not re-learn
+# what the three stages learned about the old tokens.
 model: runs/sft-tiny-stage3/final
-current_pretokenizer: true
+pretokenization: type-words
 data: data
-out: runs/sft-tiny-stage4
+out: runs/sft-tiny-type-words
 train_file: train.jsonl
 skip: 10000
 replay: 5000
