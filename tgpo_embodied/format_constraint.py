@@ -34,7 +34,7 @@ from __future__ import annotations
 import functools
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import torch
@@ -54,6 +54,8 @@ class Fixed:
     after: tuple[str, ...] = ()
     #: The word run on into is a scene name (an atom's first argument): it must start one.
     name_follows: bool = False
+    #: With `name_follows`: the predicate whose first argument it is, whose parameter type it must then have.
+    predicate: str | None = None
 
 
 @dataclass(frozen=True)
@@ -173,7 +175,11 @@ def _goal_list(text: str, following: str, predicates: Mapping[str, int]) -> Form
         if pos + len(word) == len(text) or word not in predicates:
             heads = [p + " " for p in predicates] + ([] if negated else ["not ("])
             found = _choose(text[pos:], heads, after=_WORD, name_follows=True)
-            return found if not isinstance(found, int) else None  # a whole head written here is no predicate
+            if isinstance(found, int):
+                return None  # a whole head written here is no predicate
+            return found if found is None else FormatStep(fixed=tuple(
+                replace(f, predicate=head[:-1] if (head := text[pos:] + f.text)[:-1] in predicates else None)
+                for f in found.fixed))
         pos += len(word) + 1
         if not text.startswith(" ", pos - 1):
             return None
@@ -306,8 +312,9 @@ def allowed_tokens(step: FormatStep, tokenizer: Any, stops: Sequence[int], names
     for fixed in step.fixed:
         allowed = vocab.fixed_allowed(fixed)
         if fixed.name_follows and names is not None:
+            prefixes = names.for_parameter(fixed.predicate, 0).prefixes
             allowed = {i for i in allowed if len(vocab.texts[i]) <= len(fixed.text)
-                       or vocab.texts[i][len(fixed.text):] in names.prefixes}
+                       or vocab.texts[i][len(fixed.text):] in prefixes}
         keep |= allowed
     return Decision(only=sorted(keep))
 

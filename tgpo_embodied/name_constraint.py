@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import functools
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,24 +50,51 @@ _TAIL_TOKENS = 48
 
 @dataclass(frozen=True)
 class SceneNames:
-    """The names of one scene, indexed for the constraint: every name, and the prefixes of each name."""
+    """The names of one scene, indexed for the constraint: every name, and the prefixes of each name.
+
+    With each name's PDDL type and the domain's predicate signatures (`of_scene`), an atom's argument must also
+    be of its parameter's type (`for_parameter`): `(holding agent_0 mug_3)`, never `(holding mug_3 ...)`, which
+    the verifier would reject as ill-typed."""
 
     names: frozenset[str]
     prefixes: frozenset[str]
     types: frozenset[str]
+    name_types: Mapping[str, str] = field(default_factory=dict, compare=False, hash=False)
+    signatures: Mapping[str, tuple[str, ...]] = field(default_factory=dict, compare=False, hash=False)
+    is_subtype: Callable[[str, str], bool] | None = field(default=None, compare=False, hash=False)
+    _by_type: dict[str, SceneNames] = field(default_factory=dict, compare=False, hash=False, repr=False)
 
     @classmethod
-    def of(cls, names: Iterable[str]) -> SceneNames:
-        """Index a list of names; a name without a `_<number>` suffix has no number to constrain."""
+    def of(cls, names: Iterable[str], **typing: Any) -> SceneNames:
+        """Index a list of names; a name without a `_<number>` suffix has no number to constrain. `typing`:
+        `name_types`, `signatures` and `is_subtype` (see `of_scene`)."""
         full = frozenset(names)
         types = frozenset(m.group(1) for n in full if (m := _NAME_RE.match(n)) and m.group(1))
         prefixes = frozenset(n[:i] for n in full for i in range(1, len(n) + 1))
-        return cls(full, prefixes, types)
+        return cls(full, prefixes, types, **typing)
 
     @classmethod
     def of_scene(cls, scene: SceneGraph) -> SceneNames:
-        """Every node's name: rooms, furniture, objects, agents and persons."""
-        return cls.of(scene.names())
+        """Every node's name (rooms, furniture, objects, agents and persons), typed as the planner types them."""
+        from planner.domain import load_domain
+        from planner.state import object_types
+
+        domain = load_domain()
+        return cls.of(scene.names(), name_types=object_types(scene), signatures=domain.predicates,
+                      is_subtype=domain.is_subtype)
+
+    def for_parameter(self, predicate: str | None, index: int) -> SceneNames:
+        """The names that can stand as argument `index` of `predicate`: those of its parameter's type (all
+        names where the predicate, the position or the types are unknown)."""
+        params = self.signatures.get(predicate or "")
+        if self.is_subtype is None or not params or not 0 <= index < len(params):
+            return self
+        wanted = params[index]
+        if wanted not in self._by_type:
+            is_subtype = self.is_subtype
+            self._by_type[wanted] = SceneNames.of(
+                n for n in self.names if (t := self.name_types.get(n)) is None or is_subtype(t, wanted))
+        return self._by_type[wanted]
 
 
 def _type_suffixes(word: str, types: frozenset[str]) -> list[str]:
@@ -94,22 +121,25 @@ class SceneNameConstraint(LogitsProcessor):
         line = tail.rsplit("\n", 1)[-1]
         atom = _ATOM_ARGUMENT.search(line)
         if atom is not None and atom.group(1) != "not":
-            return self._argument(atom.group(3), names, (" ", ")"), allow_close=bool(atom.group(2)))
+            predicate, done = atom.group(1), len(atom.group(2).split())
+            return self._argument(atom.group(3), names.for_parameter(predicate, done), (" ", ")"),
+                                  allow_close=bool(done), following=names.for_parameter(predicate, done + 1))
         entry = _IMPLICIT_ENTRY.search(line)
         if entry is not None:
-            return self._argument(entry.group(1), names, ("'",), allow_close=False)
+            return self._argument(entry.group(1), names, ("'",), allow_close=False, following=names)
         return self._in_step(tail, names)
 
-    def _argument(self, partial: str, names: SceneNames, ends: tuple[str, ...], *, allow_close: bool
-                  ) -> Decision | None:
-        """Where the format says a name stands: continue `partial` towards a scene name, or end it when it is
-        one (an empty argument after an earlier one may close the atom)."""
+    def _argument(self, partial: str, names: SceneNames, ends: tuple[str, ...], *, allow_close: bool,
+                  following: SceneNames) -> Decision | None:
+        """Where the format says a name stands: continue `partial` towards one of `names`, or end it when it is
+        one (an empty argument after an earlier one may close the atom). An ender that runs on into the next
+        argument must start one of `following`."""
         if partial and partial not in names.prefixes:
             return None  # already no scene name: the verifier will say so; nothing to steer
         keep = [i for i, t in self._tables.name_chars if partial + t in names.prefixes]
-        if partial in names.names:  # an ender that runs on into the next argument must start a scene name
+        if partial in names.names:
             keep += [i for i, t in self._tables.enders
-                     if t[0] in ends and (t[0] != " " or len(t) == 1 or t[1:] in names.prefixes)]
+                     if t[0] in ends and (t[0] != " " or len(t) == 1 or t[1:] in following.prefixes)]
         elif not partial and allow_close:
             keep += [i for i, t in self._tables.enders if t[0] == ")"]
         return Decision(only=keep) if keep else None

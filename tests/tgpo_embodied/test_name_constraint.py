@@ -158,3 +158,32 @@ def test_mismatched_names_are_an_error(scene, tokenizer):
     model = build_tiny_model(tokenizer, **SMALL)
     with pytest.raises(ValueError, match="scene name sets"):
         generate(model, tokenizer, ["a", "b"], scene_names=[None], max_new_tokens=1)
+
+
+def test_an_atom_argument_has_its_parameters_pddl_type(scene, tokenizer):
+    """With the scene's types (`of_scene`), `(holding` takes the agent first and a physical object second:
+    the ill-typed atoms the verifier rejects (`(holding mug_12 ...)`) cannot be written."""
+    names = SceneNames.of_scene(scene)
+    constraint = SceneNameConstraint(tokenizer, [names])
+    assert names.for_parameter("holding", 0).names == {"agent_0"}
+    holder = names.for_parameter("holding", 1).names
+    assert not {"agent_0", "person_0"} & holder and {"mug_12", "kitchen_1"} <= holder  # physobj: not actors
+    assert names.for_parameter("no_such_predicate", 0) is names and names.for_parameter("holding", 2) is names
+    first = constraint.allowed_next("   Subtask goal: ['(holding ", names)
+    assert first is not None and all("agent_0".startswith(t) for t in _texts(tokenizer, first.only))
+    second = constraint.allowed_next("   Subtask goal: ['(holding agent_0 ", names)
+    assert second is not None and not any("agent_0".startswith(t) for t in _texts(tokenizer, second.only))
+    after_agent = constraint.allowed_next("   Subtask goal: ['(holding agent_0", names)
+    run_ons = [t for t in _texts(tokenizer, after_agent.only) if t.startswith(" ") and len(t) > 1]
+    assert all(t[1:] in names.for_parameter("holding", 1).prefixes for t in run_ons)  # typed as argument 2
+
+
+def test_a_predicate_head_that_runs_on_into_its_first_argument_types_it(scene):
+    from tgpo_embodied.format_constraint import format_step
+
+    text = ("### Task Decomposition ###\n1. Pick_up_mug_12\n\n### Subgoal Grounding ###\n1. Pick_up_mug_12\n"
+            "   Subtask goal: ['(hold")
+    step = format_step(text)
+    assert step is not None and {(f.text, f.predicate) for f in step.fixed} == {("ing ", "holding")}
+    negation = format_step(text[:-len("hold")] + "no")
+    assert {(f.text, f.predicate) for f in negation.fixed} == {("t (", None)}
