@@ -133,7 +133,8 @@ def add_episode_parser(sub: Any) -> None:
                    help="task file (.json or .jsonl in the task format), behavior:ACTIVITY or recombined:N "
                         f"(default: {DEFAULT_TASK.relative_to(REPO)})")
     e.add_argument("--task-id", help="the task's id within a file of several")
-    e.add_argument("--policy", default="reference", metavar="PATH|default|reference", help=policy_help())
+    e.add_argument("--policy", default="reference", metavar="PATH|default|reference",
+                   help=policy_help(default="reference"))
     e.add_argument("--max-new-tokens", type=int, default=768, help="decoding budget of a learned policy")
     e.add_argument("--failure-prob", type=float, default=0.0, metavar="P",
                    help="make each action fail with probability P (seeded); the runner must recover")

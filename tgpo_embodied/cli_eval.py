@@ -130,8 +130,8 @@ def add_eval_parser(sub: Any) -> None:
                     "completion, planning time) as JSON and markdown in the layout of the paper's tables, and "
                     "plots of SR against scene size, plan length, abstraction ratio and preconditions per "
                     "action. Exit 0 when it ran, 2 on unusable input.")
-    e.add_argument("--policy", default="reference", metavar="PATH|default|reference|random",
-                   help=policy_help(allow_random=True))
+    e.add_argument("--policy", default="default", metavar="PATH|default|reference|random",
+                   help=policy_help(allow_random=True, default="default"))
     e.add_argument("--max-new-tokens", type=int, default=768, help="decoding budget of a learned policy")
     e.add_argument("--free-names", action="store_true",
                    help="decode a learned policy without limiting the object names it writes to the scene's "

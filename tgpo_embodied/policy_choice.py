@@ -1,8 +1,9 @@
 """Which subgoal policy a command runs: the one place `tgpo episode`, `plan` and `eval` turn `--policy` into a
 policy object.
 
-- `default` (and no `--policy` for `tgpo plan`): the shipped learned checkpoint `checkpoints/tgpo-tiny-sft`,
-  a clear error while none ships (`tgpo episode` and `tgpo eval` default to `reference` until then);
+- `default` (and no `--policy` for `tgpo plan` and `tgpo eval`): the shipped learned checkpoint
+  `checkpoints/tgpo-tiny-sft`, a clear error where it is missing. `tgpo episode` defaults to `reference` while
+  the shipped policy does not complete the example task (README, "The learned policy");
 - `reference`: the oracle, which reads the task's goal specification (an upper bound, not a learned policy);
 - `random`: the lower bound (`baselines.RandomPolicy`), where a command allows it;
 - anything else: a checkpoint directory (e.g. `runs/sft-tiny/final`) or a model spec `models.load_model`
@@ -31,10 +32,10 @@ def default_checkpoint() -> Path | None:
     return None
 
 
-def policy_help(allow_random: bool = False) -> str:
+def policy_help(allow_random: bool = False, *, default: str = "reference") -> str:
     extra = ", 'random' (lower bound)" if allow_random else ""
-    return (f"subgoal policy: 'reference' (the oracle: reads the goal; the default until a learned checkpoint "
-            f"ships), 'default' (the shipped learned policy {DEFAULT_CHECKPOINT}), a checkpoint directory{extra}")
+    return (f"subgoal policy: 'default' (the shipped learned policy {DEFAULT_CHECKPOINT}), 'reference' (the "
+            f"oracle: reads the goal), a checkpoint directory{extra}; default: {default}")
 
 
 def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, max_new_tokens: int = 768,

@@ -21,11 +21,13 @@ def verifier():
 
 def test_default_is_the_shipped_checkpoint_or_a_clear_error(verifier, monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
-    path = default_checkpoint()
-    if path is None:
+    with monkeypatch.context() as patch:  # a checkout without it (a sparse clone, a wheel)
+        patch.setattr("tgpo_embodied.policy_choice.default_checkpoint", lambda: None)
         with pytest.raises(PolicyChoiceError, match="tgpo train sft"):
             make_policy("default", verifier)
-        return
+    path = default_checkpoint()
+    if path is None:
+        pytest.skip("no shipped checkpoint in this checkout")
     assert path.parts[-2:] == DEFAULT_CHECKPOINT.parts
     policy = make_policy("default", verifier)
     assert isinstance(policy, LearnedPolicy) and not policy.is_oracle and policy.path == path

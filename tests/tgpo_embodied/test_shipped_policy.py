@@ -18,8 +18,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "checkpoints" / "tgpo-tiny-sft"
 SPLITS = ("test-easy", "test-complex", "test-abstract")
 
-# Nothing ships until a trained checkpoint meets the learned-policy issue's bar (see the README); these tests
-# state what a shipped one must satisfy and run as soon as checkpoints/tgpo-tiny-sft exists.
+# What the shipped checkpoint must satisfy (skipped in a checkout without it, e.g. a sparse clone).
 pytestmark = pytest.mark.skipif(not (SHIPPED / "config.json").is_file(), reason="no shipped checkpoint yet")
 
 
@@ -65,3 +64,12 @@ def test_tgpo_episode_runs_the_shipped_policy(tmp_path):
     report = json.loads((out / "report.json").read_text())
     assert report["policy"] == "tgpo-tiny-sft" and report["oracle"] is False
     assert parse_policy_output(report["policy_output"]).ok
+
+
+def test_tgpo_eval_evaluates_the_shipped_policy_by_default(tmp_path):
+    out = tmp_path / "eval"
+    assert main(["eval", "--tasks", str(ROOT / "examples" / "coffee_task.json"), "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["policy"] == "tgpo-tiny-sft" and summary["oracle"] is False
+    record = json.loads((out / "records.jsonl").read_text().splitlines()[0])
+    assert parse_policy_output(record["output"]).ok
