@@ -175,11 +175,11 @@ def _goal_list(text: str, following: str, predicates: Mapping[str, int]) -> Form
         if pos + len(word) == len(text) or word not in predicates:
             heads = [p + " " for p in predicates] + ([] if negated else ["not ("])
             found = _choose(text[pos:], heads, after=_WORD, name_follows=True)
-            if isinstance(found, int):
-                return None  # a whole head written here is no predicate
-            return found if found is None else FormatStep(fixed=tuple(
-                replace(f, predicate=head[:-1] if (head := text[pos:] + f.text)[:-1] in predicates else None)
-                for f in found.fixed))
+            if found is None or isinstance(found, int):
+                return None  # no head, or a whole head written here that is no predicate
+            # a predicate's head runs on into its first argument, which has that predicate's parameter type
+            return FormatStep(fixed=tuple(replace(f, predicate=_head_predicate(text[pos:] + f.text, predicates))
+                                          for f in found.fixed))
         pos += len(word) + 1
         if not text.startswith(" ", pos - 1):
             return None
@@ -203,6 +203,11 @@ def _goal_list(text: str, following: str, predicates: Mapping[str, int]) -> Form
         if not isinstance(found, int):
             return found
         pos += found
+
+
+def _head_predicate(head: str, predicates: Mapping[str, int]) -> str | None:
+    """The predicate an atom head (`holding `) opens; None for the `not (` wrapper."""
+    return head[:-1] if head[:-1] in predicates else None
 
 
 def _object_list(text: str, following: str, predicates: Mapping[str, int]) -> FormatStep | int | None:

@@ -7,7 +7,9 @@ tokens that would write such a name:
 
 - in a goal atom's arguments (`['(holding agent_0 bowl_66)']`) and in the implicitly related
   objects (`['sink_6']`), where the format says a name stands, the argument being written must stay
-  a prefix of a scene name, and may end (a space, `)` or `'`) only once it is one;
+  a prefix of a scene name, and may end (a space, `)` or `'`) only once it is one; a goal atom's argument
+  must moreover have its parameter's PDDL type (`(holding agent_0 mug_12)`, never `(holding mug_12 ...)`),
+  as the verifier requires;
 - elsewhere (trace steps glue names to free-form verbs: `Pick_up_bowl_66_from_kitchen_cabinet_29`),
   after a word run that is a type of the scene only tokens that lead to a scene name may follow
   (its number, or the rest of a longer name: `kitchen` -> `kitchen_cabinet_29`), and inside such a
