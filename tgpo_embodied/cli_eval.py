@@ -100,25 +100,20 @@ def cmd_eval(args: argparse.Namespace) -> int:
 def _record_in_card(policy: Any, args: argparse.Namespace, summary: dict[str, Any]) -> None:
     """Write this evaluation into the evaluated checkpoint's model card (`measured_results`, keyed by the task
     sets), so the numbers travel with the weights."""
-    from tgpo_embodied.models import CARD_FILE, update_card
+    from tgpo_embodied.models import update_card
 
     path = getattr(policy, "path", None)
     if path is None:
         raise UsageError("--card needs a learned policy loaded from a checkpoint directory")
-    card_file = Path(path) / CARD_FILE  # re-read: another evaluation of the same checkpoint may have written since
-    try:
-        previous = json.loads(card_file.read_text(encoding="utf-8")).get("measured_results")
-    except (OSError, ValueError, AttributeError):
-        previous = policy.card.get("measured_results")
-    results = dict(previous) if isinstance(previous, dict) else {}
     command = f"tgpo eval --policy {args.policy or 'default'} --tasks {' '.join(args.tasks)} --seeds {args.seeds}"
-    results[" ".join(args.tasks)] = {
+    entry = {
         "command": command + (f" --limit {args.limit}" if args.limit else ""), "seeds": args.seeds,
         "decoding": "greedy",
         "categories": {c: {"n": s.n, "sr": round(s.sr_mean, 4), "feasibility": round(s.feas_mean, 4),
                            "completion": round(s.comp_mean, 4), "time_mean_s": round(s.time_mean_s, 3)}
                        for c, s in summary.items()}}
-    policy.card = update_card(path, {"measured_results": results})
+    # merged into the card as the file holds it now: another evaluation of this checkpoint may have written since
+    policy.card = update_card(path, {"measured_results": {" ".join(args.tasks): entry}}, merge=("measured_results",))
     print(f"card    {path / 'README.md'} (measured_results)")
 
 

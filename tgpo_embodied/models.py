@@ -25,7 +25,7 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -323,9 +323,12 @@ def save_checkpoint(model: PreTrainedModel, tokenizer: Any, path: str | Path, ca
     return path
 
 
-def update_card(path: str | Path, fields: dict[str, Any]) -> dict[str, Any]:
+def update_card(path: str | Path, fields: dict[str, Any], *, merge: Sequence[str] = ()) -> dict[str, Any]:
     """Merge `fields` into a saved checkpoint's model card (`tgpo_card.json` and its README.md), each file
-    written atomically; returns the new card. Used to record measured results next to the weights."""
+    written atomically; returns the new card. Used to record measured results next to the weights.
+
+    A field named in `merge` is a mapping added key by key to the card's own (one entry per evaluation), read
+    from the file now, so that evaluations of one checkpoint that run at once all stay."""
     from tgpo_embodied.task import write_text_atomic
 
     path = Path(path)
@@ -334,7 +337,9 @@ def update_card(path: str | Path, fields: dict[str, Any]) -> dict[str, Any]:
         card = json.loads(card_file.read_text(encoding="utf-8"))
     except (OSError, ValueError) as err:
         raise ValueError(f"{path} has no readable model card {CARD_FILE}: {err}") from None
-    card.update(fields)
+    for key, value in fields.items():
+        previous = card.get(key)
+        card[key] = {**previous, **value} if key in merge and isinstance(previous, dict) else value
     write_text_atomic(card_file, [json.dumps(card, indent=2, sort_keys=True) + "\n"])
     write_text_atomic(path / "README.md", [_card_markdown(card)])
     return card

@@ -42,7 +42,6 @@ from tgpo_embodied.prompt import (
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE_SCENE = ROOT / "examples" / "coffee_scene.json"
-EXAMPLE_OUTPUT = ROOT / "examples" / "coffee_output.txt"
 INSTRUCTION = "Bring my book and glasses, make me a coffee, and give me some light."
 SMALL = {"hidden_size": 32, "num_hidden_layers": 2, "num_attention_heads": 2, "num_key_value_heads": 1,
          "intermediate_size": 64, "max_position_embeddings": 1024}

@@ -3,20 +3,14 @@ inside a number and after a complete name, and that decoding under it only write
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 import torch
 
-from scenes.reader import load_scene
 from tgpo_embodied.generation import generate
 from tgpo_embodied.models import build_tiny_model, train_tokenizer
 from tgpo_embodied.name_constraint import SceneNameConstraint, SceneNames
 from tgpo_embodied.prompt import build_prompt, corpus_texts
 
-ROOT = Path(__file__).resolve().parents[2]
-EXAMPLE_SCENE = ROOT / "examples" / "coffee_scene.json"
-EXAMPLE_OUTPUT = ROOT / "examples" / "coffee_output.txt"
 SMALL = {"hidden_size": 32, "num_hidden_layers": 2, "num_attention_heads": 2, "num_key_value_heads": 1,
          "intermediate_size": 64, "max_position_embeddings": 1024}
 #: Two mugs and a two-digit number, so that both "which number" and "unfinished number" arise.
@@ -24,13 +18,7 @@ NAMES = SceneNames.of(["kitchen_1", "kitchen_counter_4", "mug_12", "mug_3", "age
 
 
 @pytest.fixture(scope="module")
-def scene():
-    return load_scene(EXAMPLE_SCENE)
-
-
-@pytest.fixture(scope="module")
-def tokenizer(scene):
-    reference = EXAMPLE_OUTPUT.read_text(encoding="utf-8")
+def tokenizer(scene, reference):  # the example scene and its reference output: conftest.py
     numbers = "mug_12 mug_3 mug_1 mug_5 _1 _2 _3 _5 _12 _123"  # so that each is a token of its own
     texts = [*corpus_texts([("bring me the mug", scene, reference)]), numbers]
     return train_tokenizer(texts, vocab_size=800)

@@ -122,12 +122,13 @@ def build_model_and_tokenizer(cfg: SFTRunConfig, tasks: list[Any], resume_from: 
         return model, tokenizer, "tiny (Qwen2 architecture from config; tokenizer trained on the training corpus)"
     try:
         checkpoint = models.load_model(cfg.model, dtype=dtype)
-        if cfg.pretokenization is not None:
-            models.set_pretokenization(checkpoint.tokenizer, cfg.pretokenization)
     except (models.ModelUnavailable, FileNotFoundError) as err:
         raise TrainingError(str(err)) from None
-    except ValueError as err:
-        raise TrainingError(f"pretokenization: {cfg.model}: {err}") from None
+    if cfg.pretokenization is not None:
+        try:
+            models.set_pretokenization(checkpoint.tokenizer, cfg.pretokenization)
+        except ValueError as err:
+            raise TrainingError(f"pretokenization: {cfg.model}: {err}") from None
     checkpoint.model.train()
     return checkpoint.model, checkpoint.tokenizer, cfg.model
 
