@@ -78,8 +78,12 @@ def test_same_seed_same_files_whatever_the_workers_and_resume(built, tmp_path):
     shard = sorted((out / ".shards").glob("train-*.jsonl"))[0]
     shard.unlink()
     (out / "train.jsonl").unlink()
-    result = build_dataset(_cfg(), out, workers=1)
+    counted: list[int] = []
+    result = build_dataset(_cfg(), out, workers=1, progress=counted.append)
     assert 0 < result.annotated_now <= 12
+    # the progress bar goes on from where the crash left it: the shards read back count as done
+    tests = sum(result.counts[s] for s in ("test_easy", "test_complex", "test_abstract"))
+    assert sum(counted) >= result.candidates + tests > result.annotated_now
     assert _files(out) == _files(built)
 
 

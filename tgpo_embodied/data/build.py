@@ -202,7 +202,8 @@ def _jobs(cfg: BuildConfig) -> Iterator[ChunkSpec]:
 def build_dataset(cfg: BuildConfig, out: str | Path, *, workers: int = 2,
                   progress: Callable[[int], None] | None = None, log: Callable[[str], None] | None = None,
                   max_train_chunks: int | None = None) -> BuildResult:
-    """Build (or resume) the dataset in `out`; see the module docstring."""
+    """Build (or resume) the dataset in `out`; see the module docstring. `progress` is called with the task
+    count of every finished chunk, those a resumed build reads back included."""
     import time
 
     from tgpo_embodied.data.stats import dataset_stats, stats_markdown, write_plots
@@ -230,8 +231,8 @@ def build_dataset(cfg: BuildConfig, out: str | Path, *, workers: int = 2,
         summaries[summary["name"]] = summary
         if fresh:
             annotated_now += summary["n"]
-            if progress:
-                progress(summary["n"])
+        if progress:  # a resumed shard counts too, so the bar shows the build's position, not the rerun's
+            progress(summary["n"])
 
     train: list[dict[str, Any]] = []
     used = 0
