@@ -221,3 +221,21 @@ def test_a_run_that_continues_a_tiny_checkpoint_is_the_tiny_tier(tmp_path):
     (tmp_path / "run" / "config.json").write_text('{"model": "tiny"}')
     assert _tier("tiny") == "tiny" and _tier(str(shipped)) == "tiny" and _tier(str(trainer_checkpoint)) == "tiny"
     assert _tier(str(tmp_path / "elsewhere")) == "path" and _tier("Qwen/Qwen2.5-7B") == "path"
+
+
+def test_a_stage_can_grow_the_checkpoint_it_continues_and_resume_it(data_dir, tmp_path):
+    base = run_sft(micro(data_dir, tmp_path / "base", max_steps=6), progress=False)
+    over = {"model": str(base.final), "expand_layers": 4, "max_steps": 6, "save_steps": 3}
+    grow = micro(data_dir, tmp_path / "grow", **over)
+    assert run_sft(grow, progress=False, stop_after=3).steps == 3
+    second = run_sft(grow, progress=False, resume=True)   # the resumed run rebuilds the grown shape
+    assert second.steps == 6
+    grown = load_checkpoint(second.final)
+    assert grown.model.config.num_hidden_layers == 4 and grown.card["base_model"].endswith("expanded to 4 layers")
+    assert grown.model.model.layers[1].self_attn.o_proj.weight.abs().sum() > 0   # the copies were trained
+    with pytest.raises(TrainingError, match="fewer than the model's 2 layers"):
+        run_sft(micro(data_dir, tmp_path / "shrink", **{**over, "expand_layers": 1}), progress=False)
+    with pytest.raises(ConfigError, match="expand_layers grows a trained checkpoint"):
+        micro(data_dir, tmp_path / "x", expand_layers=4)
+    with pytest.raises(ConfigError, match="expand_layers must be"):
+        micro(data_dir, tmp_path / "x", model=str(base.final), expand_layers=0)

@@ -83,6 +83,10 @@ class SFTRunConfig:
     #: `whole-types`); for a checkpoint of ours, a pattern to go on training under with its vocabulary and ids
     #: (`models.set_pretokenization`; null: keep the checkpoint's).
     pretokenization: str | None = None
+    #: For a checkpoint of ours: go on training it with this many decoder layers, the added ones copies whose
+    #: output projections start at zero, so the grown model starts from the checkpoint's outputs
+    #: (`depth_expansion.py`; null: keep its depth). A new tiny model's depth is `tiny: {num_hidden_layers: N}`.
+    expand_layers: int | None = None
     #: Where `tgpo plan` finds the run by default is a copy the user makes; `name` goes into the model card.
     name: str = "tgpo-sft"
     dataloader_workers: int = 0
@@ -123,6 +127,11 @@ class SFTRunConfig:
         need(self.pretokenization is None or self.pretokenization in PRETOKENIZATION_NAMES,
              f"pretokenization must be one of {', '.join(PRETOKENIZATION_NAMES)} (or null), got "
              f"{self.pretokenization!r}")
+        need(self.expand_layers is None or (isinstance(self.expand_layers, int) and self.expand_layers >= 1),
+             f"expand_layers must be a number of layers >= 1 (or null), got {self.expand_layers!r}")
+        need(self.expand_layers is None or self.model not in MODEL_TIERS,
+             f"expand_layers grows a trained checkpoint; model: {self.model} is built fresh (for tiny, set its "
+             "depth with tiny: {num_hidden_layers: N})")
         return self
 
     def accumulation_for(self, world_size: int) -> int:

@@ -129,8 +129,17 @@ def build_model_and_tokenizer(cfg: SFTRunConfig, tasks: list[Any], resume_from: 
             models.set_pretokenization(checkpoint.tokenizer, cfg.pretokenization)
         except ValueError as err:
             raise TrainingError(f"pretokenization: {cfg.model}: {err}") from None
-    checkpoint.model.train()
-    return checkpoint.model, checkpoint.tokenizer, cfg.model
+    model, base = checkpoint.model, cfg.model
+    if cfg.expand_layers is not None:
+        from tgpo_embodied.depth_expansion import ExpansionError, expand_depth
+
+        try:
+            model = expand_depth(model, cfg.expand_layers)
+        except ExpansionError as err:
+            raise TrainingError(f"{cfg.model}: {err}") from None
+        base = f"{cfg.model}, expanded to {cfg.expand_layers} layers"
+    model.train()
+    return model, checkpoint.tokenizer, base
 
 
 def _tier(model: str) -> str:
