@@ -5,7 +5,7 @@
 # (`sft_tiny_cpu_fresh.yaml`) left its SR where it was, while it solves 66.5% of Easy tasks it trained on and
 # 31.8% of the test split. This stage asks whether depth is what is missing: the same tasks and schedule as
 # `sft_tiny_cpu_fresh.yaml`, with each layer followed by a copy whose output projections start at zero
-# (`depth_expansion.py`), so training starts from stage 3's outputs. 7.1 M parameters (28 MB of fp32 weights;
+# (`training/depth_expansion.py`), so training starts from stage 3's outputs. 7.1 M parameters (28 MB of fp32 weights;
 # within 20 MB only in bf16); each step costs about twice a 4-layer step.
 model: runs/sft-tiny-stage3/final
 expand_layers: 8         # stage 3's 4 layers, each followed by a copy that starts silent

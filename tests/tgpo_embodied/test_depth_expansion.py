@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tgpo_embodied.depth_expansion import ExpansionError, expand_depth, layer_sources
 from tgpo_embodied.models import build_tiny_model
+from tgpo_embodied.training.depth_expansion import ExpansionError, expand_depth, layer_sources
 
 SMALL = {"hidden_size": 32, "num_hidden_layers": 2, "num_attention_heads": 2, "num_key_value_heads": 1,
          "intermediate_size": 64}

@@ -85,7 +85,8 @@ class SFTRunConfig:
     pretokenization: str | None = None
     #: For a checkpoint of ours: go on training it with this many decoder layers, the added ones copies whose
     #: output projections start at zero, so the grown model starts from the checkpoint's outputs
-    #: (`depth_expansion.py`; null: keep its depth). A new tiny model's depth is `tiny: {num_hidden_layers: N}`.
+    #: (`training/depth_expansion.py`; null: keep its depth). A new tiny model's depth is
+    #: `tiny: {num_hidden_layers: N}`.
     expand_layers: int | None = None
     #: Where `tgpo plan` finds the run by default is a copy the user makes; `name` goes into the model card.
     name: str = "tgpo-sft"

@@ -131,7 +131,7 @@ def build_model_and_tokenizer(cfg: SFTRunConfig, tasks: list[Any], resume_from: 
             raise TrainingError(f"pretokenization: {cfg.model}: {err}") from None
     model, base = checkpoint.model, cfg.model
     if cfg.expand_layers is not None:
-        from tgpo_embodied.depth_expansion import ExpansionError, expand_depth
+        from tgpo_embodied.training.depth_expansion import ExpansionError, expand_depth
 
         try:
             model = expand_depth(model, cfg.expand_layers)
