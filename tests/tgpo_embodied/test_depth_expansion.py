@@ -16,7 +16,7 @@ def test_each_group_of_layers_is_followed_by_a_copy_of_its_last():
     assert layer_sources(4, 8) == [(0, False), (0, True), (1, False), (1, True), (2, False), (2, True),
                                    (3, False), (3, True)]
     assert layer_sources(4, 6) == [(0, False), (1, False), (1, True), (2, False), (3, False), (3, True)]
-    assert layer_sources(2, 5) == [(0, False), (0, True), (0, True), (1, False), (1, True)]
+    assert layer_sources(2, 5) == [(0, False), (0, True), (1, False), (1, True), (1, True)]
     assert layer_sources(3, 3) == [(0, False), (1, False), (2, False)]
     with pytest.raises(ExpansionError, match="fewer than the model's 4 layers"):
         layer_sources(4, 3)

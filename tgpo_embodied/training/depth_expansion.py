@@ -26,23 +26,19 @@ class ExpansionError(ValueError):
 def layer_sources(layers: int, target: int) -> list[tuple[int, bool]]:
     """For each layer of the expanded model, (the original layer it copies, whether it is an added copy).
 
-    The `target - layers` copies are spread evenly: the original layers are cut into that many groups and
-    each group's last layer is followed by its copy (for `target = 2 * layers`, every layer by its own).
+    The `added = target - layers` copies are spread evenly: original layer `i` is followed by
+    `(i + 1) * added // layers - i * added // layers` copies of itself, so each of `added` equal groups of
+    layers ends in a copy of its last (for `target = 2 * layers`, every layer is followed by its own).
     """
     if layers < 1:
         raise ExpansionError(f"the model has {layers} layers")
     if target < layers:
         raise ExpansionError(f"expand_layers: {target} is fewer than the model's {layers} layers")
     added = target - layers
-    after = {round((i + 1) * layers / added) - 1 for i in range(added)} if added else set()
-    if len(after) != added:  # more copies than layers: copy every layer, several times where needed
-        after_counts = [added // layers + (1 if i < added % layers else 0) for i in range(layers)]
-    else:
-        after_counts = [1 if i in after else 0 for i in range(layers)]
     sources: list[tuple[int, bool]] = []
     for i in range(layers):
         sources.append((i, False))
-        sources.extend([(i, True)] * after_counts[i])
+        sources.extend([(i, True)] * ((i + 1) * added // layers - i * added // layers))
     return sources
 
 
