@@ -137,7 +137,8 @@ def build_model_and_tokenizer(cfg: SFTRunConfig, tasks: list[Any], resume_from: 
             model = expand_depth(model, cfg.expand_layers)
         except ExpansionError as err:
             raise TrainingError(f"{cfg.model}: {err}") from None
-        base = f"{cfg.model}, expanded to {cfg.expand_layers} layers"
+        if model is not checkpoint.model:  # a checkpoint already that deep is trained as it is
+            base = f"{cfg.model}, expanded to {cfg.expand_layers} layers"
     model.train()
     return model, checkpoint.tokenizer, base
 
