@@ -1,8 +1,9 @@
 """`tgpo eval`: a policy over task files or splits, verified; per-task records, a summary table and plots.
 
 Writes OUT/records.jsonl (one verified output per task and seed, its text included), OUT/summary.json (per
-category: n, sr_mean, sr_std, feas_mean, comp_mean, time_mean_s), OUT/summary.md (the
-paper's table layout) and OUT/plots/sr_vs_*.png; all files are written atomically.
+category: n, sr_mean, sr_std, feas_mean, comp_mean, time_mean_s; and, for generated tasks, SR per intent:
+what the instruction asks for, `data.probes`), OUT/summary.md (the paper's table layout, then the intents) and
+OUT/plots/sr_vs_*.png; all files are written atomically.
 """
 
 from __future__ import annotations
@@ -65,6 +66,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from planner.verifier import Verifier
+    from tgpo_embodied.data.probes import intent_markdown, sr_by_intent
     from tgpo_embodied.eval_plots import plot_scalability
     from tgpo_embodied.evaluation import evaluate, summarise, summary_markdown
     from tgpo_embodied.task import write_json_atomic, write_text_atomic
@@ -82,11 +84,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
         with tqdm(total=len(tasks) * len(seeds), desc=f"eval {policy.name}", unit="task", file=sys.stderr) as bar:
             records = evaluate(tasks, policy, verifier, seeds, progress=bar)
     summary = summarise(records)
+    intents = sr_by_intent(records, tasks)
     write_text_atomic(out / "records.jsonl", (json.dumps(r.to_dict()) + "\n" for r in records))
     write_json_atomic(out / "summary.json", {
         "policy": policy.name, "oracle": policy.is_oracle, "seeds": len(seeds), "tasks": len(tasks),
-        "categories": {c: vars(s) for c, s in summary.items()}})
+        "categories": {c: vars(s) for c, s in summary.items()}, "intents": intents})
     table = summary_markdown(policy.name, summary)
+    if any(not name.endswith("(not generated)") for name in intents):
+        table += "\n" + intent_markdown(intents)
     write_text_atomic(out / "summary.md", [table])
     plots = plot_scalability(records, out / "plots", f"{policy.name}, {len(tasks)} tasks")
     if args.card:

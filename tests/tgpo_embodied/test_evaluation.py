@@ -82,6 +82,10 @@ def test_tgpo_eval_writes_records_summary_table_and_plots(tmp_path):
     first = json.loads(lines[0])  # the output itself is kept, to read a failure next to its score
     assert parse_policy_output(first["output"]).ok and first["output"].startswith("### Task Decomposition ###")
     assert "| reference (oracle) |" in (out / "summary.md").read_text()
+    # hand-made tasks have no wording templates: the intents say so, and the table leaves them out
+    assert set(summary["intents"]) == {"easy: (not generated)", "complex: (not generated)",
+                                       "abstract: (not generated)"}
+    assert "SR by intent" not in (out / "summary.md").read_text()
     assert sorted(p.name for p in (out / "plots").iterdir()) == [
         "sr_vs_abstraction_ratio.png", "sr_vs_plan_length.png", "sr_vs_preconditions_per_action.png",
         "sr_vs_scene_nodes.png"]
