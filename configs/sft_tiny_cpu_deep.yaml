@@ -7,8 +7,9 @@
 # `sft_tiny_cpu_fresh.yaml`, with each layer followed by a copy whose output projections start at zero
 # (`training/depth_expansion.py`), so training starts from stage 3's outputs. 7.1 M parameters (28 MB of fp32 weights;
 # within 20 MB only in bf16); each step costs about twice a 4-layer step (about 2 steps/s on 2 cores).
-# Measured so far: at step 4,340 the training loss equals the 4-layer run's at the same steps (within 0.5%
-# in every 500-step window); its SR is not yet measured.
+# Measured: at step 4,340 the training loss equals the 4-layer run's at the same steps (within 0.5% in every
+# 500-step window). Stopped there, SR not measured: most of the test gap turned out to be the test split's
+# unseen wording (benchmarks/wording_gap.py), which no model trained from scratch on our corpus can learn.
 model: runs/sft-tiny-stage3/final
 expand_layers: 8         # stage 3's 4 layers, each followed by a copy that starts silent
 data: data

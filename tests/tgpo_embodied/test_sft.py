@@ -167,6 +167,10 @@ def test_shipped_configs_load_and_the_paper_batch_is_32_on_any_gpu_count():
         assert paper.batch_size * paper.accumulation_for(gpus) * gpus == 32
     tiny = load_config(ROOT / "configs" / "sft_tiny_cpu.yaml", out="/tmp/x")
     assert tiny.model == "tiny" and tiny.out == "/tmp/x"
+    for path in sorted((ROOT / "configs").glob("*.yaml")):  # every committed configuration is valid
+        load_config(path)
+    smol = load_config(ROOT / "configs" / "sft_smollm2_cpu.yaml")  # the pretrained tier, on cut houses only
+    assert (smol.model, smol.subsample_share) == ("smollm2-135m", 1.0)
     with pytest.raises(ConfigError, match="unknown field"):
         config_from_dict({"model": "tiny", "learning_rate": 1.0})
     with pytest.raises(ConfigError, match="overlong"):
