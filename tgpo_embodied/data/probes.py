@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from typing import Any
 
+from scenes.graph import SceneGraph
 from tgpo_embodied.data.personas import generate_personas
 from tgpo_embodied.data.tasks import generate_tasks, task_meta
 from tgpo_embodied.task import Task
@@ -41,7 +42,7 @@ def retemplated_tasks(tasks: Sequence[Task], *, split: str = "train", seed: int 
     people = generate_personas(seed, personas)
     out: list[Task] = []
     for category, group in by_category.items():
-        houses: list = []
+        houses: list[SceneGraph] = []
         keys: list[str] = []
         refs: list[str | None] = []
         for task in group:
