@@ -14,11 +14,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import torch
+from task_args import add_task_arguments, load_split
 from tqdm import tqdm
 
 from tgpo_embodied.models import load_model
-from tgpo_embodied.task import TaskError, load_tasks, write_json_atomic
+from tgpo_embodied.task import write_json_atomic
 from tgpo_embodied.teacher_forcing import TOKEN_CLASSES, teacher_forced_report
 
 
@@ -49,17 +49,9 @@ def table(results: dict[str, dict]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--policy", action="append", required=True, help="checkpoint directory (repeatable)")
-    parser.add_argument("--data", default="data", help="built data folder")
-    parser.add_argument("--split", default="test_easy.jsonl", help="task file in --data")
-    parser.add_argument("--limit", type=int, default=50, help="first N tasks")
-    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
-    parser.add_argument("--json", type=Path, help="write the results here (atomically)")
+    add_task_arguments(parser, limit=50, json_default=None)
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    try:
-        tasks = load_tasks(Path(args.data) / args.split)[: args.limit]
-    except TaskError as err:
-        raise SystemExit(f"grounding_accuracy: {err}") from None
+    tasks = load_split(args, "grounding_accuracy")
     results = {}
     for path in args.policy:
         checkpoint = load_model(path)

@@ -8,7 +8,8 @@ reference oracle runs on the new set too, to show that every drawn task can be d
 change; the intent table shows which instructions break.
 
     python benchmarks/wording_gap.py --policy default [--policy runs/other/final ...] --data data
-                                     [--split test_easy.jsonl] [--limit 146] [--seed 0] [--json FILE]
+                                     [--split test_easy.jsonl] [--limit 146] [--seed 0]
+                                     [--json benchmarks/results/wording-gap.json]
 """
 
 from __future__ import annotations
@@ -18,14 +19,16 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import torch
+from task_args import add_task_arguments, load_split
 from tqdm import tqdm
 
 from planner.verifier import Verifier
 from tgpo_embodied.data.probes import retemplated_tasks, sr_by_intent
 from tgpo_embodied.evaluation import evaluate
 from tgpo_embodied.policy_choice import PolicyChoiceError, make_policy
-from tgpo_embodied.task import TaskError, load_tasks, write_json_atomic
+from tgpo_embodied.task import write_json_atomic
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def _mean(values: list[float]) -> float:
@@ -65,18 +68,10 @@ def _run(policy: Any, tasks: list, verifier: Verifier, label: str) -> tuple[dict
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--policy", action="append", help="checkpoint directory or 'default' (repeatable)")
-    parser.add_argument("--data", default="data", help="built data folder")
-    parser.add_argument("--split", default="test_easy.jsonl", help="test task file in --data")
-    parser.add_argument("--limit", type=int, help="first N test tasks")
+    add_task_arguments(parser, limit=None, json_default=REPO / "benchmarks" / "results" / "wording-gap.json")
     parser.add_argument("--seed", type=int, default=0, help="seed of the drawn training-wording tasks")
-    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
-    parser.add_argument("--json", type=Path, help="write the results here (atomically)")
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    try:
-        tasks = load_tasks(Path(args.data) / args.split)[: args.limit]
-    except TaskError as err:
-        raise SystemExit(f"wording_gap: {err}") from None
+    tasks = load_split(args, "wording_gap")
     probe = retemplated_tasks(tasks, split="train", seed=args.seed)
     results: dict[str, dict[str, Any]] = {}
     with Verifier() as verifier:
