@@ -4,9 +4,10 @@
 # prior understand the test split's unseen wording ("stow", "fire up", "get ... lit"), which the tiny model
 # trained from scratch cannot (README, "The learned policy")?
 #   tgpo train sft --config configs/sft_smollm2_cpu.yaml --data data --out runs/sft-smollm2
-# 400 steps, ~10 s each on 2 cores (66 min). Measured (greedy, --max-new-tokens 400), on the first 30 Easy test
-# tasks: SR 35% (the shipped tiny model: 33%); on 30 tasks drawn on the same houses with the training wording
-# (data.probes): 70% (tiny: 55%). 40 s per task on 2 cores and 540 MB of fp32 weights: not shipped.
+# 400 steps, ~10 s each on 2 cores (66 min). Measured (greedy, --max-new-tokens 400), on the first 60 Easy test
+# tasks: SR 45.8% (the shipped tiny model: 30.0%); on the first 60 tasks drawn on the same houses with the
+# training wording (data.probes, seed 0): 57.8% (tiny: 54.2%). 36 s per task on 2 cores and 540 MB of fp32
+# weights: not shipped.
 model: smollm2-135m
 data: data
 out: runs/sft-smollm2
