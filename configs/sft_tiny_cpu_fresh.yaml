@@ -7,8 +7,9 @@
 # a second build (seed 1: 1,000 other houses, no closer to the test houses than the first build's are), 13,000
 # of its 20,000 training tasks, 90% of them on cut houses, at a little under stage 3's learning rate.
 # Measured: 12,343 steps, 72 min on 2 cores, final loss 0.24; SR 29.2 / 13.8 / 15.1% (Easy / Complex /
-# Abstract), feasible 93.8 / 50.0 / 88.9%, against stage 3's 31.8 / 15.3 / 18.8%: new houses do not lift a
-# model of this size (one more stage on the first build's tasks did not either: 29.8% Easy, 18.2% Abstract).
+# Abstract), feasible 93.8 / 50.0 / 88.9%, against stage 3's 31.8 / 15.3 / 18.8%: new houses do not lift it
+# (one more stage on the first build's tasks did not either: 29.8% Easy, 18.2% Abstract). Most of the test gap
+# is the test split's unseen wording instead (benchmarks/wording_gap.py, README).
 model: runs/sft-tiny-stage3/final
 data: data
 out: runs/sft-tiny-fresh

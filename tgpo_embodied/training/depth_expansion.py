@@ -1,9 +1,9 @@
 """Depth expansion: a trained Qwen2 policy with more layers that starts out computing the same function.
 
-The tiny tier's SFT stages stopped improving its test SR while it still solves twice as many of the tasks it
-trained on as of the test split (README, "The learned policy"), which points at the model's size rather than
-at its data. Training a larger model from scratch costs the whole recipe again (hours on 2 CPU cores);
-block expansion (LLaMA Pro, Wu et al. 2024) keeps what was learned instead: each added decoder layer is a
+A trained model may be too small for its task; training a larger one from scratch costs the whole recipe
+again (hours on 2 CPU cores). (For the tiny tier it was not the limit: grown from 4 to 8 layers, its training
+loss stayed the 4-layer run's, and most of its test gap is unseen wording; README, "The learned policy".)
+Block expansion (LLaMA Pro, Wu et al. 2024) keeps what was learned instead: each added decoder layer is a
 copy of the layer before it whose two output projections (attention `o_proj`, MLP `down_proj`) are zero, so
 it adds nothing to the residual stream until training moves them. The expanded model's logits equal the
 original's, and continued SFT can put the new layers to use.
