@@ -36,6 +36,19 @@ def cmd_data_build(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_data_synonyms(args: argparse.Namespace) -> int:
+    from tgpo_embodied.data.lexicon import TABLE_PATH, WordNetError, build_table, write_table
+
+    try:
+        table = build_table(args.wordnet)
+    except WordNetError as err:
+        raise UsageError(str(err)) from None
+    path = write_table(table, args.out or TABLE_PATH)
+    count = sum(len(v) for v in table.synonyms.values())
+    print(f"wrote {path}: {len(table.synonyms)} phrases of the training wording with {count} WordNet synonyms")
+    return EXIT_OK
+
+
 def add_data_parser(sub: Any) -> None:
     d = sub.add_parser("data", help="synthetic dataset tools", description="Synthetic dataset tools.")
     d_sub = d.add_subparsers(dest="data_command", required=True, metavar="COMMAND")
@@ -67,6 +80,16 @@ def add_data_parser(sub: Any) -> None:
     b.add_argument("--time-limit", type=float, default=10.0, help="seconds per planner call (default 10)")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=cmd_data_build)
+    s = d_sub.add_parser(
+        "synonyms", help="rebuild the WordNet synonym table that SFT paraphrases instructions with",
+        description="Read a WordNet 3.0 database folder and write, for each 1-3-word phrase of the training "
+                    "templates' fixed text that is a WordNet lemma, the other lemmas of its synsets "
+                    "(tgpo_embodied/data/wordnet_synonyms.json by default; the package ships it). Exit 0 when "
+                    "written, 2 when the folder is not a WordNet database.")
+    s.add_argument("--wordnet", required=True, metavar="DIR",
+                   help="WordNet 3.0 dict folder (data.noun or data.noun1..., data.verb, data.adj, data.adv)")
+    s.add_argument("--out", metavar="PATH", help="where to write (default: the packaged table)")
+    s.set_defaults(func=cmd_data_synonyms)
 
 
 __all__ = ["add_data_parser", "cmd_data_build"]

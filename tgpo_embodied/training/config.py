@@ -63,6 +63,11 @@ class SFTRunConfig:
     #: a small model to learn copying and grounding. 0: every task on its full house.
     subsample_share: float = 0.0
     subsample_nodes: list[int] = field(default_factory=lambda: [20, 60])
+    #: Share of training tasks whose instruction is paraphrased with WordNet synonyms, replacing a share
+    #: `paraphrase_rate` of its words (`training.paraphrase`): other words for the same request, for wording
+    #: the training templates lack. 0: every instruction as generated.
+    paraphrase_share: float = 0.0
+    paraphrase_rate: float = 0.1
     seed: int = 0
     logging_steps: int = 10
     save_steps: int = 200
@@ -121,6 +126,8 @@ class SFTRunConfig:
              and all(isinstance(n, int) for n in self.subsample_nodes)
              and 1 <= self.subsample_nodes[0] <= self.subsample_nodes[1],
              f"subsample_nodes must be [min, max] with 1 <= min <= max, got {self.subsample_nodes}")
+        need(0 <= self.paraphrase_share <= 1, f"paraphrase_share must be in [0, 1], got {self.paraphrase_share}")
+        need(0 < self.paraphrase_rate <= 1, f"paraphrase_rate must be in (0, 1], got {self.paraphrase_rate}")
         need(self.sr_eval_steps >= 0 and self.sr_eval_tasks >= 1, "sr_eval_steps >= 0 and sr_eval_tasks >= 1")
         need(self.vocab_size >= 300, "vocab_size must be >= 300 (256 bytes + specials)")
         need(self.cpu_threads is None or self.cpu_threads >= 1, "cpu_threads must be >= 1 (or null)")
@@ -157,7 +164,8 @@ def config_from_dict(data: Any, *, where: str = "config") -> SFTRunConfig:
     if unknown:
         raise ConfigError(f"{where}: unknown field(s) {', '.join(unknown)}; known: {', '.join(known)}")
     values = dict(data)
-    for key in ("lr", "warmup_ratio", "weight_decay", "epochs", "max_grad_norm", "subsample_share"):
+    for key in ("lr", "warmup_ratio", "weight_decay", "epochs", "max_grad_norm", "subsample_share",
+                "paraphrase_share", "paraphrase_rate"):
         if isinstance(values.get(key), str):  # YAML reads 5e-6 (no dot) as a string
             try:
                 values[key] = float(values[key])

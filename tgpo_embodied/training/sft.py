@@ -323,6 +323,7 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
     from tgpo_embodied import models
     from tgpo_embodied.training.augment import subsample_tasks
     from tgpo_embodied.training.data import encode_tasks, to_dataset
+    from tgpo_embodied.training.paraphrase import paraphrase_tasks
 
     say = log or (lambda m: print(m, file=sys.stderr))
     cfg.validate()
@@ -344,6 +345,7 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
     model, tokenizer, base = build_model_and_tokenizer(cfg, tasks, resume_from)
     examples = subsample_tasks(tasks, cfg.subsample_share, (cfg.subsample_nodes[0], cfg.subsample_nodes[1]),
                                cfg.seed)
+    examples = paraphrase_tasks(examples, cfg.paraphrase_share, cfg.paraphrase_rate, cfg.seed)
     encoded = encode_tasks(examples, tokenizer, max_length=cfg.max_length, overlong=cfg.overlong,
                            pack_tokens=cfg.pack_tokens)
     if not encoded.rows:
