@@ -1,13 +1,13 @@
 # Stage 4 of the tiny tier's CPU recipe, on paraphrased instructions (README, "wording"):
-#   tgpo train sft --config configs/sft_tiny_cpu_paraphrase.yaml --data data --out runs/sft-tiny-paraphrase
-# It continues the shipped checkpoint on the last 4,000 tasks of the 20,000-task build (stage 3 read them),
-# shuffled, 60% of them with
-# their instruction paraphrased by WordNet synonym replacement (training.paraphrase: EDA's setting, a tenth
-# of the words, every sense), 90% on cut houses as in stage 3. paraphrase_share: 0 gives its control, the
-# same tasks, order and cuts without paraphrases.
-model: checkpoints/tgpo-tiny-sft
+#   tgpo train sft --config configs/sft_tiny_cpu_paraphrase.yaml --data data --out runs/sft-tiny-stage4
+# It continues stage 3's weights on the last 4,000 tasks of the 20,000-task build (stage 3 read them),
+# shuffled, 60% of them with their instruction paraphrased by WordNet synonym replacement
+# (training.paraphrase: EDA's setting, a tenth of the words, every sense), 90% on cut houses as in stage 3.
+# 3,932 steps, 39 min on one core. paraphrase_share: 0 gives its control, the same tasks, order and cuts
+# without paraphrases (measured: Easy SR 28.4% against 36.2% with them, same run).
+model: runs/sft-tiny-stage3/final
 data: data
-out: runs/sft-tiny-paraphrase
+out: runs/sft-tiny-stage4
 train_file: train.jsonl
 limit: 4000
 skip: 16000            # the last 4,000 tasks, in an order drawn with selection_seed
@@ -38,6 +38,6 @@ sr_eval_tasks: 10
 sr_eval_steps: 0
 sr_max_new_tokens: 640
 dtype: fp32
-cpu_threads: 2
+cpu_threads: 2        # the measured run used 1, beside its control
 tiny: {}
 name: tgpo-tiny-sft
