@@ -92,4 +92,4 @@ def add_data_parser(sub: Any) -> None:
     s.set_defaults(func=cmd_data_synonyms)
 
 
-__all__ = ["add_data_parser", "cmd_data_build"]
+__all__ = ["add_data_parser", "cmd_data_build", "cmd_data_synonyms"]
