@@ -1,4 +1,4 @@
-# Stage 5 of the tiny tier's CPU recipe (the shipped checkpoint; README, "wording"):
+# Stage 5 of the tiny tier's CPU recipe (README, "wording"):
 #   tgpo train sft --config configs/sft_tiny_cpu_paraphrase2.yaml --data data --out runs/sft-tiny-stage5
 # Stage 4 again, from stage 4's weights, on 4,000 tasks drawn from the build's last 8,000 (another
 # order and other cuts and paraphrases: seed 5), 60% of them paraphrased. 3,900 steps, 22 min on 2 cores.
