@@ -88,8 +88,7 @@ def test_shipped_table_holds_only_training_wording():
     training = lexicon.frame_phrases(lexicon.training_template_texts())
     assert table.synonyms and set(table.synonyms) <= training
     assert "bring" in table.synonyms and "fetch" in table.synonyms["bring"]
-    groups = [*wording.UNIT_TEMPLATES.values(), wording.WRAP_TEMPLATES]
-    test_only = lexicon.frame_phrases([t.text for by in groups for t in by["test"]]) - training
+    test_only = lexicon.frame_phrases(wording.template_texts("test")) - training
     assert not test_only & set(table.synonyms)   # no test-only phrase is ever a key
     assert (lexicon.TABLE_PATH.parent / "WORDNET_LICENSE.txt").is_file()
 

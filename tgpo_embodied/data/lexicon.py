@@ -102,12 +102,9 @@ def frame_phrases(texts: Iterable[str], longest: int = 3) -> set[str]:
 
 def training_template_texts() -> list[str]:
     """The texts of every training-split template in `data.wording` (the test split's are not read)."""
-    from tgpo_embodied.data import wording
+    from tgpo_embodied.data.wording import template_texts
 
-    groups = [*wording.UNIT_TEMPLATES.values(), *wording.CONSTRAINT_TEMPLATES.values(),
-              *wording.ABSTRACT_TEMPLATES.values(), wording.WRAP_TEMPLATES, wording.JOIN_TEMPLATES,
-              wording.CONTEXT_TEMPLATES, wording.FRAME_TEMPLATES]
-    return [t.text for by in groups for t in by.get("train", [])]
+    return template_texts("train")
 
 
 # ----------------------------------------------------------------------- WordNet

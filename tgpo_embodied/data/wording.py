@@ -450,12 +450,19 @@ def all_template_ids(split: str) -> set[str]:
     return ids
 
 
+def template_groups() -> list[dict[str, list[Template]]]:
+    """Every template family, each as split → templates (units, constraints, abstract needs, wrappers, joins,
+    contexts and frames)."""
+    return [*UNIT_TEMPLATES.values(), *CONSTRAINT_TEMPLATES.values(), *ABSTRACT_TEMPLATES.values(),
+            WRAP_TEMPLATES, JOIN_TEMPLATES, CONTEXT_TEMPLATES, FRAME_TEMPLATES]
+
+
+def template_texts(split: str) -> list[str]:
+    """The texts of every template of one split."""
+    return [t.text for by in template_groups() for t in by.get(split, [])]
+
+
 def check_disjoint() -> list[str]:
     """Template texts that occur in both splits (empty when the split is clean)."""
-    texts: dict[str, set[str]] = {s: set() for s in SPLITS}
-    groups = [*UNIT_TEMPLATES.values(), *CONSTRAINT_TEMPLATES.values(), *ABSTRACT_TEMPLATES.values(),
-              WRAP_TEMPLATES, JOIN_TEMPLATES, CONTEXT_TEMPLATES, FRAME_TEMPLATES]
-    for by in groups:
-        for s in SPLITS:
-            texts[s] |= {t.text for t in by.get(s, [])}
+    texts = {s: set(template_texts(s)) for s in SPLITS}
     return sorted((texts["train"] & texts["test"]) - {"{x}"})   # the identity framing is no wording
