@@ -97,6 +97,9 @@ def _print_report(report: Any, out: Path, recorder: Any) -> None:
     print(f"policy    {report.policy}" + ("  [oracle: reads the goal specification]" if report.oracle else ""))
     if report.errors:
         print("errors    " + "\n          ".join(report.errors))
+    if report.dropped_subgoals:
+        print(f"(the policy dropped its decoded subgoals {', '.join(map(str, report.dropped_subgoals))}: each "
+              "repeats an earlier subgoal)")
     print()
     print(f"{'#':>3}  {'subgoal':<58} {'status':<17} tries  actions")
     for sub in report.subgoals:

@@ -80,7 +80,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     seeds = list(range(args.seeds))
     with Verifier(workers=args.workers, time_limit_s=args.time_limit) as verifier:
         policy: Any = resolve_policy(args.policy, verifier, allow_random=True, max_new_tokens=args.max_new_tokens,
-                                     free_names=args.free_names, free_format=args.free_format)
+                                     free_names=args.free_names, free_format=args.free_format,
+                             keep_repeats=args.keep_repeats)
         with tqdm(total=len(tasks) * len(seeds), desc=f"eval {policy.name}", unit="task", file=sys.stderr) as bar:
             records = evaluate(tasks, policy, verifier, seeds, progress=bar)
     summary = summarise(records)
@@ -139,6 +140,9 @@ def add_eval_parser(sub: Any) -> None:
     e.add_argument("--free-format", action="store_true",
                    help="decode a learned policy without writing the output layout for it (step numbers, headers, "
                         "labels, the restated steps; measures what that adds)")
+    e.add_argument("--keep-repeats", action="store_true",
+                   help="score a learned policy's output as decoded, without dropping the subgoals that repeat an "
+                        "earlier one (measures what that rule adds)")
     e.add_argument("--tasks", nargs="+", required=True, metavar="FILE_OR_SPLIT",
                    help="task files (.jsonl/.json), folders of .jsonl files, split names "
                         f"({', '.join(SPLITS)}, looked up in --data) or suites (behavior, recombined)")

@@ -48,8 +48,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
     with Verifier(time_limit_s=args.time_limit) as verifier:
         policy: Any = resolve_policy(args.policy, verifier, max_new_tokens=args.max_new_tokens)
         t0 = time.perf_counter()
+        request = PolicyRequest(instruction=args.instruction, scene=graph, goal=goal, seed=args.seed)
+        dropped: tuple[int, ...] = ()
         try:
-            text = policy.propose(PolicyRequest(instruction=args.instruction, scene=graph, goal=goal, seed=args.seed))
+            if hasattr(policy, "propose_detailed"):   # a learned policy: say what its decoding rules changed
+                proposal = policy.propose_detailed(request)
+                text, dropped = proposal.text, proposal.dropped
+            else:
+                text = policy.propose(request)
         except PolicyError as e:
             raise UsageError(f"policy {policy.name}: {e}") from None
         policy_s = time.perf_counter() - t0
@@ -58,11 +64,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
         parsed = parse_policy_output(text)
         print(json.dumps({
             "policy": policy.name, "instruction": args.instruction, "scene": args.scene, "policy_s": policy_s,
-            "output": text,
+            "output": text, "dropped_subgoals": list(dropped),
             "trace": list(parsed.output.trace) if parsed.output is not None else None,
             "verification": result.to_dict()}, indent=2, default=str))
         return EXIT_OK
     print(f"Policy: {policy.name}  ({policy_s:.2f} s)")
+    if dropped:
+        print(f"(dropped the decoded subgoals {', '.join(map(str, dropped))}: each repeats an earlier subgoal)")
     print()
     print(text.rstrip() if text.strip() else "(empty output)")
     print()

@@ -70,6 +70,8 @@ class EpisodeReport:
     policy: str
     oracle: bool
     policy_output: str = ""
+    #: Entries of the decoded text a learned policy dropped as repeats of earlier subgoals (`repeated_subgoals`).
+    dropped_subgoals: list[int] = field(default_factory=list)
     parsed: bool = False
     errors: list[str] = field(default_factory=list)
     subgoals: list[SubgoalLog] = field(default_factory=list)
@@ -127,8 +129,12 @@ def run_episode(task: Task, policy: SubgoalPolicy, *, verifier: Verifier, failur
         t0 = time.perf_counter()
         try:
             # only an oracle is given the goal; a learned policy sees the instruction and the observed scene
-            report.policy_output = policy.propose(PolicyRequest(task.instruction, graph,
-                                                                task.goal if policy.is_oracle else None))
+            request = PolicyRequest(task.instruction, graph, task.goal if policy.is_oracle else None)
+            if hasattr(policy, "propose_detailed"):   # a learned policy: keep what its decoding rules changed
+                proposal = policy.propose_detailed(request)
+                report.policy_output, report.dropped_subgoals = proposal.text, list(proposal.dropped)
+            else:
+                report.policy_output = policy.propose(request)
         except PolicyError as err:
             report.errors.append(f"policy: {err}")
         report.policy_s = time.perf_counter() - t0

@@ -46,6 +46,10 @@ class EvalRecord:
     preconditions_per_action: float = 0.0
     #: The policy's output text, kept so that a failure can be read next to its score.
     output: str = ""
+    #: Entries (1-based, of the decoded text) a learned policy dropped as repeats of earlier subgoals
+    #: (`repeated_subgoals`), and the decoded text when it dropped any.
+    dropped_subgoals: list[int] = field(default_factory=list)
+    decoded_output: str = ""
 
     @property
     def time_s(self) -> float:
@@ -90,9 +94,16 @@ def evaluate_task(task: Task, policy: SubgoalPolicy, verifier: Verifier, seed: i
     """One verified output; a policy error or a malformed output scores 0 with the reason, never raises."""
     t0 = time.perf_counter()
     errors: list[str] = []
+    dropped: tuple[int, ...] = ()
+    decoded = ""
+    request = PolicyRequest(task.instruction, task.scene, task.goal if policy.is_oracle else None, seed=seed)
     try:
-        text = policy.propose(PolicyRequest(task.instruction, task.scene, task.goal if policy.is_oracle else None,
-                                            seed=seed))
+        if hasattr(policy, "propose_detailed"):   # a learned policy: keep what its decoding rules changed
+            proposal = policy.propose_detailed(request)
+            text, dropped = proposal.text, proposal.dropped
+            decoded = proposal.raw if dropped else ""
+        else:
+            text = policy.propose(request)
     except PolicyError as err:
         text, errors = "", [f"policy: {err}"]
     policy_s = time.perf_counter() - t0
@@ -104,7 +115,7 @@ def evaluate_task(task: Task, policy: SubgoalPolicy, verifier: Verifier, seed: i
     nodes = len(task.scene.rooms) + len(task.scene.furnitures) + len(task.scene.objects)
     return EvalRecord(task.id, task.category, seed, s_feas, s_comp, s_feas * s_comp, policy_s, planning_s,
                       errors + list(result.errors), len(result.plan), nodes, len(task.instruction.split()),
-                      preconditions_per_action(result.plan, verifier.domain), text)
+                      preconditions_per_action(result.plan, verifier.domain), text, list(dropped), decoded)
 
 
 def evaluate(tasks: Iterable[Task], policy: SubgoalPolicy, verifier: Verifier, seeds: Sequence[int] = (0,),

@@ -8,6 +8,7 @@ is the verifier's to score (0), not an error here.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,19 @@ from tgpo_embodied.models import load_model
 from tgpo_embodied.name_constraint import SceneNames
 from tgpo_embodied.policy import PolicyRequest
 from tgpo_embodied.prompt import build_prompt
+from tgpo_embodied.repeated_subgoals import drop_repeated_subgoals
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """What the policy answers for one request, with what its decoding rules changed."""
+
+    #: The policy output: the decoded text, without repeated subgoals when the policy drops them.
+    text: str
+    #: The text as decoded.
+    raw: str
+    #: 1-based entry numbers (in `raw`) of the subgoals dropped as repeats of earlier ones.
+    dropped: tuple[int, ...] = ()
 
 
 class LearnedPolicy:
@@ -28,17 +42,20 @@ class LearnedPolicy:
     (`name_constraint`): the policy still chooses which object, but cannot name one that is not there.
     `follow_format=True` writes the output's layout for it (`format_constraint`): step numbers, headers, labels
     and each grounding entry's restated step are fixed, the steps, atoms and objects are the model's.
+    `drop_repeats=True` drops from its answer (`propose`) each subgoal whose goal repeats an earlier one's
+    (`repeated_subgoals`: greedy decoding of a small model loops); `complete` always returns what was decoded.
     """
 
     is_oracle = False
 
     def __init__(self, checkpoint_path: str | Path, *, greedy: bool = True, temperature: float = 1.0,
                  top_p: float = 1.0, max_new_tokens: int = 1024, device: str | None = None,
-                 name: str | None = None, ground_names: bool = True, follow_format: bool = True) -> None:
+                 name: str | None = None, ground_names: bool = True, follow_format: bool = True,
+                 drop_repeats: bool = True) -> None:
         checkpoint = load_model(checkpoint_path, device=device)
         self._init(checkpoint.model, checkpoint.tokenizer, name or Path(str(checkpoint_path)).name, greedy=greedy,
                    temperature=temperature, top_p=top_p, max_new_tokens=max_new_tokens,
-                   ground_names=ground_names, follow_format=follow_format)
+                   ground_names=ground_names, follow_format=follow_format, drop_repeats=drop_repeats)
         self.card = checkpoint.card
         #: The checkpoint directory (None for a policy over an in-memory model or a hub id).
         self.path: Path | None = Path(checkpoint_path) if Path(str(checkpoint_path)).is_dir() else None
@@ -46,19 +63,20 @@ class LearnedPolicy:
     @classmethod
     def from_model(cls, model: Any, tokenizer: Any, name: str, *, greedy: bool = True, temperature: float = 1.0,
                    top_p: float = 1.0, max_new_tokens: int = 1024, ground_names: bool = True,
-                   follow_format: bool = True) -> LearnedPolicy:
+                   follow_format: bool = True, drop_repeats: bool = True) -> LearnedPolicy:
         """A policy over an in-memory model (e.g. evaluation during training), without a checkpoint on disk."""
         policy = cls.__new__(cls)
         policy._init(model, tokenizer, name, greedy=greedy, temperature=temperature, top_p=top_p,
-                     max_new_tokens=max_new_tokens, ground_names=ground_names, follow_format=follow_format)
+                     max_new_tokens=max_new_tokens, ground_names=ground_names, follow_format=follow_format,
+                     drop_repeats=drop_repeats)
         policy.card, policy.path = {}, None
         return policy
 
     def _init(self, model: Any, tokenizer: Any, name: str, *, greedy: bool, temperature: float, top_p: float,
-              max_new_tokens: int, ground_names: bool, follow_format: bool) -> None:
+              max_new_tokens: int, ground_names: bool, follow_format: bool, drop_repeats: bool) -> None:
         self.model, self.tokenizer, self.name = model, tokenizer, name
         self.greedy, self.temperature, self.top_p, self.max_new_tokens = greedy, temperature, top_p, max_new_tokens
-        self.ground_names, self.follow_format = ground_names, follow_format
+        self.ground_names, self.follow_format, self.drop_repeats = ground_names, follow_format, drop_repeats
 
     def prompt(self, request: PolicyRequest) -> str:
         """The model's input for a request: instruction and scene only."""
@@ -76,15 +94,26 @@ class LearnedPolicy:
                         scene_names=[SceneNames.of_scene(r.scene) for r in requests] if self.ground_names else None,
                         follow_format=self.follow_format)
 
+    def answer(self, text: str) -> Proposal:
+        """The policy's answer for a decoded text: the text, less its repeated subgoals when `drop_repeats`."""
+        if not self.drop_repeats:
+            return Proposal(text, text)
+        kept = drop_repeated_subgoals(text)
+        return Proposal(kept.text, text, kept.dropped)
+
+    def propose_detailed(self, request: PolicyRequest) -> Proposal:
+        """`propose` with the decoded text and the subgoals dropped from it."""
+        return self.answer(self.complete([request])[0].text)
+
     def propose(self, request: PolicyRequest) -> str:
         """The policy output text for one request (possibly malformed)."""
-        return self.complete([request])[0].text
+        return self.propose_detailed(request).text
 
     def propose_many(self, requests: Sequence[PolicyRequest]) -> list[str]:
         """`propose` for several requests in batches (greedy: the same texts as one by one, up to float noise)."""
         if self.greedy:
-            return [c.text for c in self.complete(requests)]
+            return [self.answer(c.text).text for c in self.complete(requests)]
         return [self.propose(r) for r in requests]
 
 
-__all__ = ["LearnedPolicy"]
+__all__ = ["LearnedPolicy", "Proposal"]

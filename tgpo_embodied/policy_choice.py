@@ -39,10 +39,11 @@ def policy_help(allow_random: bool = False, *, default: str = "reference") -> st
 
 
 def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, max_new_tokens: int = 768,
-                free_names: bool = False, free_format: bool = False) -> Any:
+                free_names: bool = False, free_format: bool = False, keep_repeats: bool = False) -> Any:
     """The policy `spec` names (see the module docstring); PolicyChoiceError when it names none.
     `free_names` decodes a learned policy without limiting its object names to the scene's, `free_format` without
-    writing the output layout for it (each to measure what that decoding rule adds)."""
+    writing the output layout for it, `keep_repeats` answers with the decoded text, repeated subgoals and all
+    (each to measure what that rule adds)."""
     if spec == "reference":
         from tgpo_embodied.reference_policy import ReferencePolicy
 
@@ -70,7 +71,7 @@ def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, 
 
     try:
         return LearnedPolicy(target, max_new_tokens=max_new_tokens, ground_names=not free_names,
-                              follow_format=not free_format)
+                              follow_format=not free_format, drop_repeats=not keep_repeats)
     except (OSError, ValueError, ModelUnavailable) as err:
         raise PolicyChoiceError(f"cannot load the policy checkpoint {target}: {err}") from None
 
