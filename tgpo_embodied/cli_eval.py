@@ -103,6 +103,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def decoding_rules(free_names: bool, free_format: bool, keep_repeats: bool) -> str:
+    """How a learned policy was decoded, in words, for its model card: the numbers depend on every rule."""
+    rules = ["greedy"]
+    rules += [] if free_format else ["layout written"]
+    rules += [] if free_names else ["object names from the scene"]
+    rules += ["repeated subgoals kept"] if keep_repeats else ["repeated subgoals dropped"]
+    return ", ".join(rules)
+
+
 def _record_in_card(policy: Any, args: argparse.Namespace, summary: dict[str, Any]) -> None:
     """Write this evaluation into the evaluated checkpoint's model card (`measured_results`, keyed by the task
     sets), so the numbers travel with the weights."""
@@ -112,9 +121,11 @@ def _record_in_card(policy: Any, args: argparse.Namespace, summary: dict[str, An
     if path is None:
         raise UsageError("--card needs a learned policy loaded from a checkpoint directory")
     command = f"tgpo eval --policy {args.policy or 'default'} --tasks {' '.join(args.tasks)} --seeds {args.seeds}"
+    flags = [flag for flag, on in (("--free-names", args.free_names), ("--free-format", args.free_format),
+                                   ("--keep-repeats", args.keep_repeats)) if on]
     entry = {
-        "command": command + (f" --limit {args.limit}" if args.limit else ""), "seeds": args.seeds,
-        "decoding": "greedy",
+        "command": " ".join([command, *flags]) + (f" --limit {args.limit}" if args.limit else ""), "seeds": args.seeds,
+        "decoding": decoding_rules(args.free_names, args.free_format, args.keep_repeats),
         "categories": {c: {"n": s.n, "sr": round(s.sr_mean, 4), "feasibility": round(s.feas_mean, 4),
                            "completion": round(s.comp_mean, 4), "time_mean_s": round(s.time_mean_s, 3)}
                        for c, s in summary.items()}}

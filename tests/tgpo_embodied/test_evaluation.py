@@ -117,11 +117,13 @@ def test_tgpo_eval_card_records_the_results_in_the_checkpoint(tmp_path):
     split = tmp_path / "data" / "test_easy.jsonl"
     write_tasks(split, small_split())
     assert main(["eval", "--policy", str(checkpoint), "--tasks", "test-easy", "--data", str(tmp_path / "data"),
-                 "--max-new-tokens", "4", "--card", "--out", str(tmp_path / "eval")]) == 0
+                 "--max-new-tokens", "4", "--card", "--keep-repeats", "--out", str(tmp_path / "eval")]) == 0
     card = json.loads((checkpoint / "tgpo_card.json").read_text())
     entry = card["measured_results"]["test-easy"]
     assert entry["command"].startswith("tgpo eval --policy ") and set(entry["categories"]) == {
         "easy", "complex", "abstract"}
+    # the card says how the numbers were decoded: a rule turned off is in the command and the decoding
+    assert entry["command"].endswith("--keep-repeats") and "repeated subgoals kept" in entry["decoding"]
     assert entry["categories"]["easy"]["sr"] == 0.0  # 4 tokens of an untrained model plan nothing
     assert "measured_results" in (checkpoint / "README.md").read_text()
 
@@ -143,6 +145,7 @@ def test_two_evaluations_of_one_checkpoint_both_stay_in_its_card(tmp_path):
     update_card(path, {"measured_results": {"test-complex": {"categories": {"complex": {"sr": 0.5}}}}})
     summary = {"easy": CategorySummary(n=3, sr_mean=1.0, sr_std=0.0, feas_mean=1.0, comp_mean=1.0, time_mean_s=0.1,
                                   seeds=1)}
-    _record_in_card(stale, argparse.Namespace(policy=str(path), tasks=["test-easy"], seeds=1, limit=None), summary)
+    _record_in_card(stale, argparse.Namespace(policy=str(path), tasks=["test-easy"], seeds=1, limit=None,
+                                                 free_names=False, free_format=False, keep_repeats=False), summary)
     card = json.loads((path / "tgpo_card.json").read_text())
     assert set(card["measured_results"]) == {"test-complex", "test-easy"}
