@@ -20,13 +20,13 @@ import statistics
 import time
 from pathlib import Path
 
-import torch
+from task_args import load_split
 from tqdm import tqdm
 
 from planner.verifier import Verifier
 from tgpo_embodied.policy import PolicyRequest
 from tgpo_embodied.policy_choice import make_policy
-from tgpo_embodied.task import load_tasks, write_json_atomic
+from tgpo_embodied.task import write_json_atomic
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -75,14 +75,13 @@ def _verdict(learned: dict) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", default="data", help="built data folder")
-    parser.add_argument("--split", default="test_complex.jsonl")
+    parser.add_argument("--split", default="test_complex.jsonl", help="task file in --data")
     parser.add_argument("--limit", type=int, default=50, help="first N tasks of the split")
     parser.add_argument("--policy", default="default", help="learned policy: default (shipped) or a checkpoint")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     parser.add_argument("--json", default=str(REPO / "benchmarks" / "results" / "planning-time.json"))
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    tasks = load_tasks(Path(args.data) / args.split)[: args.limit]
+    tasks = load_split(args, "planning_time.py")   # a clear exit on a missing or malformed file
     with Verifier() as verifier:  # a fresh verifier each: no subgoal solved by one is a cache hit for the other
         learned = measure(make_policy(args.policy, verifier), tasks, verifier)
     with Verifier() as verifier:
