@@ -81,15 +81,17 @@ def cmd_eval(args: argparse.Namespace) -> int:
     with Verifier(workers=args.workers, time_limit_s=args.time_limit) as verifier:
         policy: Any = resolve_policy(args.policy, verifier, allow_random=True, max_new_tokens=args.max_new_tokens,
                                      free_names=args.free_names, free_format=args.free_format,
-                             keep_repeats=args.keep_repeats)
+                                     keep_repeats=args.keep_repeats)
         with tqdm(total=len(tasks) * len(seeds), desc=f"eval {policy.name}", unit="task", file=sys.stderr) as bar:
             records = evaluate(tasks, policy, verifier, seeds, progress=bar)
     summary = summarise(records)
     intents = sr_by_intent(records, tasks)
+    repeats = sum(bool(r.dropped_subgoals) for r in records)
     write_text_atomic(out / "records.jsonl", (json.dumps(r.to_dict()) + "\n" for r in records))
     write_json_atomic(out / "summary.json", {
         "policy": policy.name, "oracle": policy.is_oracle, "seeds": len(seeds), "tasks": len(tasks),
-        "categories": {c: vars(s) for c, s in summary.items()}, "intents": intents})
+        "categories": {c: vars(s) for c, s in summary.items()}, "intents": intents,
+        "outputs_with_repeats_dropped": repeats})
     table = summary_markdown(policy.name, summary)
     if any(not name.endswith("(not generated)") for name in intents):
         table += "\n" + intent_markdown(intents)
@@ -98,6 +100,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.card:
         _record_in_card(policy, args, summary)
     print(table)
+    if repeats:
+        print(f"repeated subgoals dropped from {repeats} of {len(records)} outputs (--keep-repeats scores them as "
+              "decoded)")
     print(f"records {out / 'records.jsonl'}\nsummary {out / 'summary.json'}, {out / 'summary.md'}\n"
           f"plots   {', '.join(str(p) for p in plots)}")
     return EXIT_OK

@@ -74,6 +74,7 @@ def test_tgpo_eval_writes_records_summary_table_and_plots(tmp_path):
                  "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["oracle"] is True and set(summary["categories"]) == {"easy", "complex", "abstract"}
+    assert summary["outputs_with_repeats_dropped"] == 0   # the oracle never repeats a subgoal
     for entry in summary["categories"].values():
         assert set(entry) >= {"n", "sr_mean", "sr_std", "feas_mean", "comp_mean", "time_mean_s"}
         assert entry["sr_mean"] == 1.0
