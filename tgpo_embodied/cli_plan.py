@@ -26,7 +26,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from scenes.graph import SceneGraphError
     from scenes.reader import read_scene
     from tgpo_embodied.cli import _print_verification
-    from tgpo_embodied.policy import PolicyError, PolicyRequest
+    from tgpo_embodied.policy import PolicyError, PolicyRequest, propose_detailed
 
     if not args.instruction.strip():
         raise UsageError("--instruction is empty")
@@ -49,13 +49,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         policy: Any = resolve_policy(args.policy, verifier, max_new_tokens=args.max_new_tokens)
         t0 = time.perf_counter()
         request = PolicyRequest(instruction=args.instruction, scene=graph, goal=goal, seed=args.seed)
-        dropped: tuple[int, ...] = ()
         try:
-            if hasattr(policy, "propose_detailed"):   # a learned policy: say what its decoding rules changed
-                proposal = policy.propose_detailed(request)
-                text, dropped = proposal.text, proposal.dropped
-            else:
-                text = policy.propose(request)
+            proposal = propose_detailed(policy, request)   # shown: what a learned policy's decoding rules changed
+            text, dropped = proposal.text, proposal.dropped
         except PolicyError as e:
             raise UsageError(f"policy {policy.name}: {e}") from None
         policy_s = time.perf_counter() - t0

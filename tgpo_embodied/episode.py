@@ -30,7 +30,7 @@ from skills.check import observe
 from skills.executor import ActionRecord, execute_plan
 from skills.house import open_house, reserve_from_goal
 from tgpo_embodied.behavior.actions import export_plan
-from tgpo_embodied.policy import PolicyError, PolicyRequest, SubgoalPolicy
+from tgpo_embodied.policy import PolicyError, PolicyRequest, SubgoalPolicy, propose_detailed
 from tgpo_embodied.task import Task, write_json_atomic
 
 DEFAULT_MAX_REPLANS = 5
@@ -130,11 +130,8 @@ def run_episode(task: Task, policy: SubgoalPolicy, *, verifier: Verifier, failur
         try:
             # only an oracle is given the goal; a learned policy sees the instruction and the observed scene
             request = PolicyRequest(task.instruction, graph, task.goal if policy.is_oracle else None)
-            if hasattr(policy, "propose_detailed"):   # a learned policy: keep what its decoding rules changed
-                proposal = policy.propose_detailed(request)
-                report.policy_output, report.dropped_subgoals = proposal.text, list(proposal.dropped)
-            else:
-                report.policy_output = policy.propose(request)
+            proposal = propose_detailed(policy, request)   # kept: what a learned policy's decoding rules changed
+            report.policy_output, report.dropped_subgoals = proposal.text, list(proposal.dropped)
         except PolicyError as err:
             report.errors.append(f"policy: {err}")
         report.policy_s = time.perf_counter() - t0

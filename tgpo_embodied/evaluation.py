@@ -20,7 +20,7 @@ from planner.atoms import GroundAction
 from planner.domain import Domain
 from planner.sexpr import SExpr
 from planner.verifier import Verifier
-from tgpo_embodied.policy import PolicyError, PolicyRequest, SubgoalPolicy
+from tgpo_embodied.policy import PolicyError, PolicyRequest, SubgoalPolicy, propose_detailed
 from tgpo_embodied.task import Task
 
 #: Column order of the paper's tables (tab:main_results, tab:learning_comparison), then our extra suites.
@@ -98,12 +98,9 @@ def evaluate_task(task: Task, policy: SubgoalPolicy, verifier: Verifier, seed: i
     decoded = ""
     request = PolicyRequest(task.instruction, task.scene, task.goal if policy.is_oracle else None, seed=seed)
     try:
-        if hasattr(policy, "propose_detailed"):   # a learned policy: keep what its decoding rules changed
-            proposal = policy.propose_detailed(request)
-            text, dropped = proposal.text, proposal.dropped
-            decoded = proposal.raw if dropped else ""
-        else:
-            text = policy.propose(request)
+        proposal = propose_detailed(policy, request)   # kept: what a learned policy's decoding rules changed
+        text, dropped = proposal.text, proposal.dropped
+        decoded = proposal.raw if dropped else ""
     except PolicyError as err:
         text, errors = "", [f"policy: {err}"]
     policy_s = time.perf_counter() - t0

@@ -8,28 +8,15 @@ is the verifier's to score (0), not an error here.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from tgpo_embodied.generation import Completion, generate
 from tgpo_embodied.models import load_model
 from tgpo_embodied.name_constraint import SceneNames
-from tgpo_embodied.policy import PolicyRequest
+from tgpo_embodied.policy import PolicyRequest, Proposal
 from tgpo_embodied.prompt import build_prompt
 from tgpo_embodied.repeated_subgoals import drop_repeated_subgoals
-
-
-@dataclass(frozen=True)
-class Proposal:
-    """What the policy answers for one request, with what its decoding rules changed."""
-
-    #: The policy output: the decoded text, without repeated subgoals when the policy drops them.
-    text: str
-    #: The text as decoded.
-    raw: str
-    #: 1-based entry numbers (in `raw`) of the subgoals dropped as repeats of earlier ones.
-    dropped: tuple[int, ...] = ()
 
 
 class LearnedPolicy:
@@ -116,4 +103,4 @@ class LearnedPolicy:
         return [self.propose(r) for r in requests]
 
 
-__all__ = ["LearnedPolicy", "Proposal"]
+__all__ = ["LearnedPolicy"]

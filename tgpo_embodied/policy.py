@@ -45,4 +45,26 @@ class SubgoalPolicy(Protocol):
         ...
 
 
-__all__ = ["PolicyError", "PolicyRequest", "SubgoalPolicy"]
+@dataclass(frozen=True)
+class Proposal:
+    """What a policy answers for one request, with what its decoding rules changed."""
+
+    #: The policy output: for a learned policy, the decoded text less its repeated subgoals when it drops them.
+    text: str
+    #: The text as decoded.
+    raw: str
+    #: 1-based entry numbers (in `raw`) of the subgoals dropped as repeats of earlier ones.
+    dropped: tuple[int, ...] = ()
+
+
+def propose_detailed(policy: SubgoalPolicy, request: PolicyRequest) -> Proposal:
+    """The policy's answer with what its decoding rules changed, for the reports that show it (eval records,
+    `tgpo plan`, episodes); a policy without such rules (the oracle, the random baseline) changes nothing."""
+    detailed = getattr(policy, "propose_detailed", None)
+    if detailed is not None:
+        return detailed(request)
+    text = policy.propose(request)
+    return Proposal(text, text)
+
+
+__all__ = ["PolicyError", "PolicyRequest", "Proposal", "SubgoalPolicy", "propose_detailed"]

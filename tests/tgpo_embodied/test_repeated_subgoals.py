@@ -12,7 +12,8 @@ from planner.policy_output import parse_policy_output
 from planner.verifier import Verifier
 from scenes.reader import load_scene
 from tgpo_embodied.evaluation import evaluate_task
-from tgpo_embodied.learned_policy import LearnedPolicy, Proposal
+from tgpo_embodied.learned_policy import LearnedPolicy
+from tgpo_embodied.policy import Proposal
 from tgpo_embodied.repeated_subgoals import drop_repeated_subgoals, repeated_subgoals
 from tgpo_embodied.task import Task
 
