@@ -83,10 +83,7 @@ class LearnedPolicy:
 
     def answer(self, text: str) -> Proposal:
         """The policy's answer for a decoded text: the text, less its repeated subgoals when `drop_repeats`."""
-        if not self.drop_repeats:
-            return Proposal(text, text)
-        kept = drop_repeated_subgoals(text)
-        return Proposal(kept.text, text, kept.dropped)
+        return drop_repeated_subgoals(text) if self.drop_repeats else Proposal(text, text)
 
     def propose_detailed(self, request: PolicyRequest) -> Proposal:
         """`propose` with the decoded text and the subgoals dropped from it."""

@@ -21,19 +21,9 @@ unchanged: the verifier reports its errors.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 
 from planner.policy_output import PolicyOutput, parse_policy_output
-
-
-@dataclass(frozen=True)
-class WithoutRepeats:
-    """A policy output with its repeated subgoals dropped."""
-
-    #: The output text: `raw` itself when nothing was dropped, else the canonical text of the kept entries.
-    text: str
-    #: 1-based entry numbers (in `raw`) of the dropped subgoals, in order; empty when none repeat.
-    dropped: tuple[int, ...]
+from tgpo_embodied.policy import Proposal
 
 
 def repeated_subgoals(output: PolicyOutput) -> tuple[int, ...]:
@@ -57,15 +47,15 @@ def without_entries(output: PolicyOutput, numbers: tuple[int, ...]) -> PolicyOut
                         subgoals=tuple(dataclasses.replace(sub, index=i) for i, (_, sub) in enumerate(kept, 1)))
 
 
-def drop_repeated_subgoals(raw: str) -> WithoutRepeats:
-    """`raw` without the subgoals that repeat an earlier one; unchanged when none do or when it does not parse."""
-    parsed = parse_policy_output(raw)
-    if parsed.output is None or len(parsed.output.trace) != len(parsed.output.subgoals):
-        return WithoutRepeats(raw, ())
-    numbers = repeated_subgoals(parsed.output)
-    if not numbers:
-        return WithoutRepeats(raw, ())
-    return WithoutRepeats(without_entries(parsed.output, numbers).to_text(), numbers)
+def drop_repeated_subgoals(raw: str) -> Proposal:
+    """`raw` without the subgoals that repeat an earlier one (`text`: the canonical text of the kept entries,
+    `dropped`: the numbers in `raw` of the others); unchanged when none repeat or when it does not parse (a parsed
+    output has one subgoal per trace step)."""
+    output = parse_policy_output(raw).output
+    numbers = repeated_subgoals(output) if output is not None else ()
+    if output is None or not numbers:
+        return Proposal(raw, raw)
+    return Proposal(without_entries(output, numbers).to_text(), raw, numbers)
 
 
-__all__ = ["WithoutRepeats", "drop_repeated_subgoals", "repeated_subgoals", "without_entries"]
+__all__ = ["drop_repeated_subgoals", "repeated_subgoals", "without_entries"]
