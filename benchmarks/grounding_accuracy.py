@@ -18,6 +18,7 @@ from task_args import add_task_arguments, load_split
 from tqdm import tqdm
 
 from tgpo_embodied.models import load_model
+from tgpo_embodied.prompt import card_mentions
 from tgpo_embodied.task import write_json_atomic
 from tgpo_embodied.teacher_forcing import TOKEN_CLASSES, teacher_forced_report
 
@@ -56,7 +57,8 @@ def main() -> None:
     for path in args.policy:
         checkpoint = load_model(path)
         with tqdm(total=len(tasks), desc=Path(path).name, unit="task") as bar:
-            results[path] = teacher_forced_report(checkpoint.model, checkpoint.tokenizer, tasks, progress=bar)
+            results[path] = teacher_forced_report(checkpoint.model, checkpoint.tokenizer, tasks, progress=bar,
+                                                  mentions=card_mentions(checkpoint.card))
     print(f"\nteacher forcing on {len(tasks)} tasks of {args.split}: argmax accuracy (mean NLL, tokens)\n")
     print(table(results))
     if args.json:

@@ -15,7 +15,7 @@ from tgpo_embodied.generation import Completion, generate
 from tgpo_embodied.models import load_model
 from tgpo_embodied.name_constraint import SceneNames
 from tgpo_embodied.policy import PolicyRequest, Proposal
-from tgpo_embodied.prompt import build_prompt
+from tgpo_embodied.prompt import build_prompt, card_mentions
 from tgpo_embodied.repeated_subgoals import drop_repeated_subgoals
 
 
@@ -44,19 +44,21 @@ class LearnedPolicy:
                    temperature=temperature, top_p=top_p, max_new_tokens=max_new_tokens,
                    ground_names=ground_names, follow_format=follow_format, drop_repeats=drop_repeats)
         self.card = checkpoint.card
+        self.mentions = card_mentions(self.card)
         #: The checkpoint directory (None for a policy over an in-memory model or a hub id).
         self.path: Path | None = Path(checkpoint_path) if Path(str(checkpoint_path)).is_dir() else None
 
     @classmethod
     def from_model(cls, model: Any, tokenizer: Any, name: str, *, greedy: bool = True, temperature: float = 1.0,
                    top_p: float = 1.0, max_new_tokens: int = 1024, ground_names: bool = True,
-                   follow_format: bool = True, drop_repeats: bool = True) -> LearnedPolicy:
-        """A policy over an in-memory model (e.g. evaluation during training), without a checkpoint on disk."""
+                   follow_format: bool = True, drop_repeats: bool = True, mentions: bool = False) -> LearnedPolicy:
+        """A policy over an in-memory model (e.g. evaluation during training), without a checkpoint on disk;
+        `mentions`: the model was trained with the prompt's mentions line (`prompt.card_mentions`)."""
         policy = cls.__new__(cls)
         policy._init(model, tokenizer, name, greedy=greedy, temperature=temperature, top_p=top_p,
                      max_new_tokens=max_new_tokens, ground_names=ground_names, follow_format=follow_format,
                      drop_repeats=drop_repeats)
-        policy.card, policy.path = {}, None
+        policy.card, policy.path, policy.mentions = {}, None, mentions
         return policy
 
     def _init(self, model: Any, tokenizer: Any, name: str, *, greedy: bool, temperature: float, top_p: float,
@@ -67,7 +69,7 @@ class LearnedPolicy:
 
     def prompt(self, request: PolicyRequest) -> str:
         """The model's input for a request: instruction and scene only."""
-        return build_prompt(request.instruction, request.scene, self.tokenizer)
+        return build_prompt(request.instruction, request.scene, self.tokenizer, mentions=self.mentions)
 
     def complete(self, requests: Sequence[PolicyRequest], *, forced_prefixes: Sequence[str | None] | None = None,
                  num_samples: int = 1) -> list[Completion]:

@@ -27,6 +27,10 @@ where it is not the name without its `_N` suffix, true states by name and false 
 sit in a cycle) become roots tagged `^<kind>:<parent>`. Actors come last, with their
 location and what they hold.
 
+A checkpoint may also be trained with a line after the instruction that lists the scene nodes the
+instruction names by their type's words (`Mentioned: desk_lamp_159, lamp_333`; `mentions.py` says why and
+how); its model card says so (`card_mentions`) and the learned policy builds its prompts the same way.
+
 The completion (training target) is exactly the canonical policy output text
 (`PolicyOutput.to_text()`); the goal specification is never part of the prompt.
 """
@@ -34,11 +38,12 @@ The completion (training target) is exactly the canonical policy output text
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from planner.policy_output import PolicyOutput, parse_policy_output
 from scenes.graph import Actor, Entity, SceneGraph
+from tgpo_embodied.mentions import mentions_line
 
 SYSTEM_PROMPT = (
     "You plan household tasks for a robot (agent_0) from a scene graph. Write '### Task Decomposition ###' "
@@ -141,40 +146,57 @@ def serialize_scene(scene: SceneGraph) -> str:
     return "\n".join(lines)
 
 
-def user_message(instruction: str, scene: SceneGraph) -> str:
-    """The user turn: the scene, then the instruction.
+def _task_text(instruction: str, scene: SceneGraph, mentions: bool) -> str:
+    """The instruction, and with `mentions` the line of scene nodes it names (`mentions.mentions_line`)."""
+    text = instruction.strip()
+    return f"{text}\n{mentions_line(text, scene)}" if mentions else text
+
+
+def user_message(instruction: str, scene: SceneGraph, *, mentions: bool = False) -> str:
+    """The user turn: the scene, then the instruction (then, with `mentions`, the nodes it names).
 
     The scene comes first so that every task in one house shares the same prompt prefix (up to and including
     the line break after the scene): SFT packs several tasks of a house behind one copy of it
     (`training.data`), and decoding could reuse its cache.
     """
-    return f"Scene:\n{serialize_scene(scene)}\nInstruction: {instruction.strip()}"
+    return f"Scene:\n{serialize_scene(scene)}\nInstruction: {_task_text(instruction, scene, mentions)}"
 
 
-def build_messages(instruction: str, scene: SceneGraph, *, system: str = SYSTEM_PROMPT) -> list[dict[str, str]]:
+def build_messages(instruction: str, scene: SceneGraph, *, system: str = SYSTEM_PROMPT,
+                   mentions: bool = False) -> list[dict[str, str]]:
     """Chat messages (system + user) for models with a chat template."""
-    return [{"role": "system", "content": system}, {"role": "user", "content": user_message(instruction, scene)}]
+    return [{"role": "system", "content": system},
+            {"role": "user", "content": user_message(instruction, scene, mentions=mentions)}]
+
+
+def card_mentions(card: Mapping[str, Any]) -> bool:
+    """Whether a checkpoint was trained with the mentions line, by its model card (`"prompt": {"mentions":
+    true}`); checkpoints from before the line existed have no such key and were trained without it."""
+    prompt = card.get("prompt")
+    return bool(prompt.get("mentions", False)) if isinstance(prompt, Mapping) else False
 
 
 def has_chat_template(tokenizer: Any) -> bool:
     return bool(getattr(tokenizer, "chat_template", None))
 
 
-def plain_prompt(instruction: str, scene: SceneGraph, *, system: str = SYSTEM_PROMPT) -> str:
+def plain_prompt(instruction: str, scene: SceneGraph, *, system: str = SYSTEM_PROMPT, mentions: bool = False) -> str:
     """The prompt for tokenizers without a chat template: clear section markers, answer last."""
-    return (f"{system}\n\n{SCENE_MARKER}\n{serialize_scene(scene)}\n{INSTRUCTION_MARKER}\n{instruction.strip()}"
-            f"\n\n{ANSWER_MARKER}\n")
+    return (f"{system}\n\n{SCENE_MARKER}\n{serialize_scene(scene)}\n{INSTRUCTION_MARKER}\n"
+            f"{_task_text(instruction, scene, mentions)}\n\n{ANSWER_MARKER}\n")
 
 
-def build_prompt(instruction: str, scene: SceneGraph, tokenizer: Any = None, *, system: str = SYSTEM_PROMPT) -> str:
+def build_prompt(instruction: str, scene: SceneGraph, tokenizer: Any = None, *, system: str = SYSTEM_PROMPT,
+                 mentions: bool = False) -> str:
     """The text given to the model: the chat template with a generation prompt when the tokenizer has one,
-    else the plain format. The model's completion follows this text directly."""
+    else the plain format. The model's completion follows this text directly. `mentions` adds the line of
+    scene nodes the instruction names (`mentions.py`), for checkpoints trained with it (`card_mentions`)."""
     if tokenizer is not None and has_chat_template(tokenizer):
-        text = tokenizer.apply_chat_template(build_messages(instruction, scene, system=system), tokenize=False,
-                                             add_generation_prompt=True)
+        messages = build_messages(instruction, scene, system=system, mentions=mentions)
+        text = tokenizer.apply_chat_template(messages, tokenize=False, add_generation_prompt=True)
         assert isinstance(text, str)
         return text
-    return plain_prompt(instruction, scene, system=system)
+    return plain_prompt(instruction, scene, system=system, mentions=mentions)
 
 
 def split_prompt(prompt: str) -> tuple[str, str]:

@@ -90,8 +90,8 @@ class ClassStats:
         return {"tokens": self.tokens, "accuracy": self.correct / n, "nll": self.nll / n}
 
 
-def teacher_forced_report(model: Any, tokenizer: Any, tasks: Sequence[Task], *, progress: Any = None
-                          ) -> dict[str, Any]:
+def teacher_forced_report(model: Any, tokenizer: Any, tasks: Sequence[Task], *, progress: Any = None,
+                          mentions: bool = False) -> dict[str, Any]:
     """Per token class (`TOKEN_CLASSES`): tokens, argmax accuracy and mean NLL of the reference completion
     given the prompt; and `first_mentions_exact`, the share of first mentions whose every token is the
     argmax. Tasks without a parseable reference output are skipped (counted in `skipped`)."""
@@ -109,7 +109,8 @@ def teacher_forced_report(model: Any, tokenizer: Any, tasks: Sequence[Task], *, 
             except ValueError:
                 skipped += 1
                 continue
-            prompt_ids = encode_prompt(tokenizer, build_prompt(task.instruction, task.scene, tokenizer))
+            prompt_ids = encode_prompt(tokenizer, build_prompt(task.instruction, task.scene, tokenizer,
+                                                                   mentions=mentions))
             encoded = tokenizer(completion + end_of_completion(tokenizer), add_special_tokens=False,
                                 return_offsets_mapping=True)
             target = list(encoded["input_ids"])

@@ -12,10 +12,10 @@ from safetensors.torch import load_file
 from scenes.reader import load_scene
 from tgpo_embodied.cli import main
 from tgpo_embodied.data import generate_personas, generate_tasks
-from tgpo_embodied.models import load_checkpoint
+from tgpo_embodied.models import load_checkpoint, load_tokenizer
 from tgpo_embodied.policy import PolicyRequest
 from tgpo_embodied.reference_policy import ReferencePolicy
-from tgpo_embodied.task import write_tasks
+from tgpo_embodied.task import load_tasks, write_tasks
 from tgpo_embodied.training import ConfigError, config_from_dict, load_config
 from tgpo_embodied.training.data import PackedCollator, encode_tasks, example_texts, to_dataset
 from tgpo_embodied.training.sft import (
@@ -27,6 +27,7 @@ from tgpo_embodied.training.sft import (
     last_checkpoint,
     load_training_tasks,
     make_trainer,
+    prompt_mentions,
     run_sft,
     select_tasks,
     sft_arguments,
@@ -137,6 +138,7 @@ def test_micro_sft_loss_falls_and_writes_policy_log_plot_card(data_dir, tmp_path
     checkpoint = load_checkpoint(result.out / FINAL_DIR)
     assert checkpoint.card["command"] == "pytest micro" and checkpoint.card["config"]["max_steps"] == 30
     assert "measured_results" in checkpoint.card and checkpoint.card["training"]["steps"] == 30
+    assert checkpoint.card["prompt"] == {"mentions": False}
     written = [p.name for p in result.out.rglob("*") if p.is_file()]
     assert not [n for n in written if n in PICKLED or n.endswith((".pt", ".pth", ".bin", ".pkl"))]
 
@@ -198,6 +200,22 @@ def test_a_stage_reads_its_selection_from_the_training_file(data_dir, tmp_path):
     assert len(read) == 3 and {t.id for t in every[4:]} <= {t.id for t in read}
     with pytest.raises(TrainingError, match="skip: 10 leaves none of the 6 tasks"):
         load_training_tasks(micro(data_dir, tmp_path, skip=10))
+
+
+def test_a_stage_keeps_the_prompt_its_base_checkpoint_was_trained_with(data_dir, tmp_path):
+    base = tmp_path / "base"
+    base.mkdir()
+    (base / "tgpo_card.json").write_text('{"tier": "tiny", "prompt": {"mentions": true}}')
+    assert prompt_mentions(micro(data_dir, tmp_path / "a", model=str(base))) is True
+    assert prompt_mentions(micro(data_dir, tmp_path / "b", model=str(base), prompt_mentions=False)) is False
+    assert prompt_mentions(micro(data_dir, tmp_path / "c")) is False                  # a new tiny model
+    assert prompt_mentions(micro(data_dir, tmp_path / "d", prompt_mentions=True)) is True
+    tasks = load_tasks(data_dir / "train.jsonl")
+    tokenizer = load_tokenizer(ROOT / "checkpoints" / "tgpo-tiny-sft")
+    plain = encode_tasks(tasks, tokenizer, max_length=100_000)
+    listed = encode_tasks(tasks, tokenizer, max_length=100_000, mentions=True)
+    assert [sum(r["completion_mask"]) for r in plain.rows] == [sum(r["completion_mask"]) for r in listed.rows]
+    assert all(len(b["input_ids"]) > len(a["input_ids"]) for a, b in zip(plain.rows, listed.rows, strict=True))
 
 
 def test_train_cli_bad_input_exits_2(tmp_path, capsys):

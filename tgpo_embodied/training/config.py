@@ -68,6 +68,10 @@ class SFTRunConfig:
     #: the training templates lack. 0: every instruction as generated.
     paraphrase_share: float = 0.0
     paraphrase_rate: float = 0.1
+    #: Whether the prompt lists the scene nodes the instruction names by their type's words (`mentions.py`).
+    #: null: as the base checkpoint was trained (its model card; off for a new tiny model). Recorded in the
+    #: trained checkpoint's card, which the learned policy reads.
+    prompt_mentions: bool | None = None
     seed: int = 0
     logging_steps: int = 10
     save_steps: int = 200

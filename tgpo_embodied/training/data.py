@@ -51,23 +51,24 @@ class EncodedSet:
                 "max_tokens": self.max_tokens}
 
 
-def example_texts(task: Task, tokenizer: Any) -> tuple[str, str] | None:
-    """(prompt, completion) of a task, or None when it has no parseable reference output."""
+def example_texts(task: Task, tokenizer: Any, *, mentions: bool = False) -> tuple[str, str] | None:
+    """(prompt, completion) of a task, or None when it has no parseable reference output; `mentions`: the
+    prompt carries the line of scene nodes the instruction names (`prompt.build_prompt`)."""
     if not task.reference_output:
         return None
     try:
         completion = completion_text(task.reference_output)
     except ValueError:
         return None
-    return build_prompt(task.instruction, task.scene, tokenizer), completion
+    return build_prompt(task.instruction, task.scene, tokenizer, mentions=mentions), completion
 
 
-def _segments(tasks: Sequence[Task], tokenizer: Any, out: EncodedSet, max_length: int, overlong: str
-              ) -> dict[str, tuple[list[int], list[tuple[list[int], list[int]]]]]:
+def _segments(tasks: Sequence[Task], tokenizer: Any, out: EncodedSet, max_length: int, overlong: str,
+              mentions: bool) -> dict[str, tuple[list[int], list[tuple[list[int], list[int]]]]]:
     """Per distinct prompt prefix (one house): its ids and each task's (ids, completion mask) after it."""
     groups: dict[str, tuple[list[int], list[tuple[list[int], list[int]]]]] = {}
     for task in tasks:
-        texts = example_texts(task, tokenizer)
+        texts = example_texts(task, tokenizer, mentions=mentions)
         if texts is None:
             out.no_reference += 1
             continue
@@ -97,7 +98,7 @@ def _segments(tasks: Sequence[Task], tokenizer: Any, out: EncodedSet, max_length
 
 
 def encode_tasks(tasks: Sequence[Task], tokenizer: Any, *, max_length: int, overlong: str = "drop",
-                 pack_tokens: int = 0) -> EncodedSet:
+                 pack_tokens: int = 0, mentions: bool = False) -> EncodedSet:
     """Rows `{"input_ids", "completion_mask", "segment_ids"}` from the tasks with a reference output.
 
     Without packing (`pack_tokens=0`) each task is its own row: prompt + completion, exactly the ids decoding
@@ -112,7 +113,7 @@ def encode_tasks(tasks: Sequence[Task], tokenizer: Any, *, max_length: int, over
     """
     out = EncodedSet(tasks=len(tasks))
     limit = max(pack_tokens, 0)
-    for prefix_ids, members in _segments(tasks, tokenizer, out, max_length, overlong).values():
+    for prefix_ids, members in _segments(tasks, tokenizer, out, max_length, overlong, mentions).values():
         row: dict[str, Any] | None = None
         for ids, mask in members:
             fits = row is not None and len(row["input_ids"]) + len(ids) <= min(limit, max_length)

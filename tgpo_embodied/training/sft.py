@@ -160,6 +160,21 @@ def _tier(model: str) -> str:
     return "path"
 
 
+def prompt_mentions(cfg: SFTRunConfig) -> bool:
+    """Whether the run's prompts carry the mentions line: the config's choice, else the base checkpoint's (its
+    model card, `prompt.card_mentions`; a new model, a hub id or a card without the key: off), so that going on
+    training a checkpoint keeps the prompt it learned."""
+    if cfg.prompt_mentions is not None:
+        return cfg.prompt_mentions
+    from tgpo_embodied.prompt import card_mentions
+
+    try:
+        card = json.loads((Path(cfg.model) / "tgpo_card.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return card_mentions(card) if isinstance(card, dict) else False
+
+
 def _data_seed(data_dir: Path) -> Any:
     for candidate in (data_dir / ".shards" / "config.json", data_dir / "config.json"):
         try:
@@ -228,7 +243,8 @@ def _callbacks(cfg: SFTRunConfig, tokenizer: Any, stop_after: int | None, sr_che
             from tgpo_embodied.evaluation import evaluate, summarise
             from tgpo_embodied.learned_policy import LearnedPolicy
 
-            policy = LearnedPolicy.from_model(model, tokenizer, cfg.name, max_new_tokens=cfg.sr_max_new_tokens)
+            policy = LearnedPolicy.from_model(model, tokenizer, cfg.name, max_new_tokens=cfg.sr_max_new_tokens,
+                                              mentions=prompt_mentions(cfg))
             t0 = time.perf_counter()
             with Verifier() as verifier:
                 records = evaluate(self.tasks, policy, verifier)
@@ -346,8 +362,9 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
     examples = subsample_tasks(tasks, cfg.subsample_share, (cfg.subsample_nodes[0], cfg.subsample_nodes[1]),
                                cfg.seed)
     examples = paraphrase_tasks(examples, cfg.paraphrase_share, cfg.paraphrase_rate, cfg.seed)
+    mentions = prompt_mentions(cfg)
     encoded = encode_tasks(examples, tokenizer, max_length=cfg.max_length, overlong=cfg.overlong,
-                           pack_tokens=cfg.pack_tokens)
+                           pack_tokens=cfg.pack_tokens, mentions=mentions)
     if not encoded.rows:
         raise TrainingError(f"no usable training examples in {len(tasks)} tasks ({encoded.stats()})")
     stats = encoded.stats()
@@ -397,7 +414,7 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
             "base_model": base, "stage": "sft",
             "command": command or " ".join(sys.argv),
             "data": str(cfg.data), "data_seed": _data_seed(Path(cfg.data)), "train_seed": cfg.seed,
-            "config": cfg.to_dict(), "data_stats": stats,
+            "config": cfg.to_dict(), "data_stats": stats, "prompt": {"mentions": mentions},
             "training": {"steps": trainer.state.global_step, "steps_per_epoch": steps_per_epoch,
                          "epochs_done": round(trainer.state.epoch or 0.0, 3),
                          "final_loss": losses[-1][1] if losses else None,
