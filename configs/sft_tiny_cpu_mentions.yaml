@@ -3,6 +3,9 @@
 #   tgpo train sft --config configs/sft_tiny_cpu_mentions.yaml --data data --out runs/sft-tiny-mentions
 # Everything else is sft_tiny_cpu_paraphrase4.yaml (stage 7: from the shipped checkpoint, 4,000 tasks of the
 # build's last 16,000 drawn with seed 7, 60% paraphrased), so stage 7 is its control.
+# 3,925 steps, 23 min on 2 cores. It did not help (repeated subgoals dropped, greedy, test splits): Easy 41.8,
+# Complex 24.1, Abstract 17.6% against stage 7's 40.6 / 23.9 / 18.4% and the shipped 44.4 / 23.2 / 20.3%; with
+# the line after the instruction (commit 2e65c1e) 39.7 / 27.7 / 16.7%. Not shipped.
 model: checkpoints/tgpo-tiny-sft
 data: data
 out: runs/sft-tiny-mentions

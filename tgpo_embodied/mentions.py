@@ -24,6 +24,8 @@ import re
 
 from scenes.graph import SceneGraph
 
+#: How the line starts (never a scene line: those start with a name, `in` or `on`).
+MENTIONS_PREFIX = "Mentioned: "
 _NUMBER = re.compile(r"_[0-9]+$")
 _WORD = re.compile(r"[a-z]+")
 
@@ -69,7 +71,7 @@ def mentioned_names(instruction: str, scene: SceneGraph) -> list[str]:
 def mentions_line(instruction: str, scene: SceneGraph) -> str:
     """The prompt line: `Mentioned: desk_lamp_159, lamp_333`, or `Mentioned: none`."""
     names = mentioned_names(instruction, scene)
-    return "Mentioned: " + (", ".join(names) if names else "none")
+    return MENTIONS_PREFIX + (", ".join(names) if names else "none")
 
 
-__all__ = ["instruction_words", "mentioned_names", "mentions_line", "type_words"]
+__all__ = ["MENTIONS_PREFIX", "instruction_words", "mentioned_names", "mentions_line", "type_words"]

@@ -27,7 +27,7 @@ where it is not the name without its `_N` suffix, true states by name and false 
 sit in a cycle) become roots tagged `^<kind>:<parent>`. Actors come last, with their
 location and what they hold.
 
-A checkpoint may also be trained with a line after the instruction that lists the scene nodes the
+A checkpoint may also be trained with a line between the scene and the instruction that lists the scene nodes the
 instruction names by their type's words (`Mentioned: desk_lamp_159, lamp_333`; `mentions.py` says why and
 how); its model card says so (`card_mentions`) and the learned policy builds its prompts the same way.
 
@@ -43,7 +43,7 @@ from typing import Any
 
 from planner.policy_output import PolicyOutput, parse_policy_output
 from scenes.graph import Actor, Entity, SceneGraph
-from tgpo_embodied.mentions import mentions_line
+from tgpo_embodied.mentions import MENTIONS_PREFIX, mentions_line
 
 SYSTEM_PROMPT = (
     "You plan household tasks for a robot (agent_0) from a scene graph. Write '### Task Decomposition ###' "
@@ -146,20 +146,22 @@ def serialize_scene(scene: SceneGraph) -> str:
     return "\n".join(lines)
 
 
-def _task_text(instruction: str, scene: SceneGraph, mentions: bool) -> str:
-    """The instruction, and with `mentions` the line of scene nodes it names (`mentions.mentions_line`)."""
-    text = instruction.strip()
-    return f"{text}\n{mentions_line(text, scene)}" if mentions else text
+def _mentions_text(instruction: str, scene: SceneGraph, mentions: bool) -> str:
+    """With `mentions`, the line of scene nodes the instruction names and a line break; else nothing. It goes
+    before the instruction, so that the instruction stays the last thing before the answer, where a model
+    trained without the line learned to read it."""
+    return mentions_line(instruction.strip(), scene) + "\n" if mentions else ""
 
 
 def user_message(instruction: str, scene: SceneGraph, *, mentions: bool = False) -> str:
-    """The user turn: the scene, then the instruction (then, with `mentions`, the nodes it names).
+    """The user turn: the scene, (with `mentions`, the nodes the instruction names,) then the instruction.
 
     The scene comes first so that every task in one house shares the same prompt prefix (up to and including
     the line break after the scene): SFT packs several tasks of a house behind one copy of it
     (`training.data`), and decoding could reuse its cache.
     """
-    return f"Scene:\n{serialize_scene(scene)}\nInstruction: {_task_text(instruction, scene, mentions)}"
+    return (f"Scene:\n{serialize_scene(scene)}\n{_mentions_text(instruction, scene, mentions)}"
+            f"Instruction: {instruction.strip()}")
 
 
 def build_messages(instruction: str, scene: SceneGraph, *, system: str = SYSTEM_PROMPT,
@@ -182,8 +184,8 @@ def has_chat_template(tokenizer: Any) -> bool:
 
 def plain_prompt(instruction: str, scene: SceneGraph, *, system: str = SYSTEM_PROMPT, mentions: bool = False) -> str:
     """The prompt for tokenizers without a chat template: clear section markers, answer last."""
-    return (f"{system}\n\n{SCENE_MARKER}\n{serialize_scene(scene)}\n{INSTRUCTION_MARKER}\n"
-            f"{_task_text(instruction, scene, mentions)}\n\n{ANSWER_MARKER}\n")
+    return (f"{system}\n\n{SCENE_MARKER}\n{serialize_scene(scene)}\n{_mentions_text(instruction, scene, mentions)}"
+            f"{INSTRUCTION_MARKER}\n{instruction.strip()}\n\n{ANSWER_MARKER}\n")
 
 
 def build_prompt(instruction: str, scene: SceneGraph, tokenizer: Any = None, *, system: str = SYSTEM_PROMPT,
@@ -202,8 +204,9 @@ def build_prompt(instruction: str, scene: SceneGraph, tokenizer: Any = None, *, 
 def split_prompt(prompt: str) -> tuple[str, str]:
     """(shared prefix, task part) of a prompt built by `build_prompt`: the prefix is everything up to and
     including the line break that ends the scene, identical for every task in the same house; the task part
-    (instruction, end of the user turn, start of the answer) follows. `prefix + task == prompt`."""
-    for marker in ("\nInstruction: ", "\n" + INSTRUCTION_MARKER + "\n"):
+    (the mentions line if any, the instruction, end of the user turn, start of the answer) follows.
+    `prefix + task == prompt`."""
+    for marker in ("\n" + MENTIONS_PREFIX, "\nInstruction: ", "\n" + INSTRUCTION_MARKER + "\n"):
         cut = prompt.rfind(marker)
         if cut >= 0:
             return prompt[: cut + 1], prompt[cut + 1:]

@@ -48,15 +48,17 @@ def test_an_instruction_that_names_no_type_gets_none():
     assert mentions_line("Light the lamp.", scene) == "Mentioned: lamp_333"
 
 
-def test_the_line_follows_the_instruction_and_the_house_prefix_is_unchanged(tokenizer):
+def test_the_line_comes_before_the_instruction_and_the_house_prefix_is_unchanged(tokenizer):
     scene = house()
     plain = build_prompt("Light the lamp.", scene, tokenizer)
     with_line = build_prompt("Light the lamp.", scene, tokenizer, mentions=True)
     assert "Mentioned:" not in plain
-    assert "Instruction: Light the lamp.\nMentioned: lamp_333" in with_line
+    assert with_line.count("\nMentioned: lamp_333\nInstruction: Light the lamp.<|im_end|>") == 1
     assert split_prompt(plain)[0] == split_prompt(with_line)[0]   # tasks of one house still share the scene
     assert "Mentioned: lamp_333" in split_prompt(with_line)[1]
-    assert "Mentioned: lamp_333\n" in build_prompt("Light the lamp.", scene, None, mentions=True)
+    bare = build_prompt("Light the lamp.", scene, None, mentions=True)
+    assert "\nMentioned: lamp_333\n### Instruction ###\nLight the lamp.\n" in bare
+    assert split_prompt(bare)[1].startswith("Mentioned: lamp_333")
 
 
 def test_a_checkpoint_is_prompted_as_its_card_says(tmp_path, tokenizer):
