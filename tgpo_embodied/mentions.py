@@ -13,9 +13,8 @@ means, or whether it means any, is still the model's choice. The whole scene sta
 Matching: words are lowercase letter runs with apostrophes removed, and a word of four or more letters ending
 in a single `s` loses it, on both sides ("slippers" → slipper, "child's" → child; "glass" stays). A node
 matches where the words of its name without the number (`desk_lamp_159` → desk, lamp) occur consecutively in
-the instruction.
-Where a longer match covers a shorter one ("desk lamp" covers "lamp" and "desk"), only the longer counts, so
-"the desk lamp" does not also list every desk and lamp.
+the instruction. Where a longer match covers a shorter one ("desk lamp" covers "lamp" and "desk"), only the
+longer counts, so "the desk lamp" does not also list every desk and lamp.
 """
 
 from __future__ import annotations

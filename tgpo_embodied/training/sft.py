@@ -151,13 +151,20 @@ def _tier(model: str) -> str:
         return model
     base = Path(model)
     for card, key in ((base / "tgpo_card.json", "tier"), (base.parent.parent / "config.json", "model")):
-        try:
-            value = json.loads(card.read_text(encoding="utf-8")).get(key)
-        except (OSError, ValueError, AttributeError):
-            continue
+        value = _json_object(card).get(key)
         if value in ("tiny", "smollm2-135m"):
             return str(value)
     return "path"
+
+
+def _json_object(path: Path) -> dict[str, Any]:
+    """A JSON file's top-level object, or {} when the file is missing, unreadable or holds something else:
+    for the optional metadata (model cards, run and build configs) a run looks up."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
 
 
 def prompt_mentions(cfg: SFTRunConfig) -> bool:
@@ -168,19 +175,14 @@ def prompt_mentions(cfg: SFTRunConfig) -> bool:
         return cfg.prompt_mentions
     from tgpo_embodied.prompt import card_mentions
 
-    try:
-        card = json.loads((Path(cfg.model) / "tgpo_card.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return False
-    return card_mentions(card) if isinstance(card, dict) else False
+    return card_mentions(_json_object(Path(cfg.model) / "tgpo_card.json"))
 
 
 def _data_seed(data_dir: Path) -> Any:
     for candidate in (data_dir / ".shards" / "config.json", data_dir / "config.json"):
-        try:
-            return json.loads(candidate.read_text(encoding="utf-8")).get("seed")
-        except (OSError, ValueError, AttributeError):
-            continue
+        config = _json_object(candidate)
+        if config:
+            return config.get("seed")
     return None
 
 
