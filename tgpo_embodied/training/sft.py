@@ -209,7 +209,7 @@ def plot_losses(losses: list[tuple[int, float]], path: Path, title: str) -> Path
 # ----------------------------------------------------------------------------------------- callbacks
 
 def _callbacks(cfg: SFTRunConfig, tokenizer: Any, stop_after: int | None, sr_checks: list[dict[str, Any]],
-               log_path: Path) -> list[Any]:
+               log_path: Path, mentions: bool) -> list[Any]:
     from transformers import TrainerCallback
 
     class StopAfter(TrainerCallback):
@@ -246,7 +246,7 @@ def _callbacks(cfg: SFTRunConfig, tokenizer: Any, stop_after: int | None, sr_che
             from tgpo_embodied.learned_policy import LearnedPolicy
 
             policy = LearnedPolicy.from_model(model, tokenizer, cfg.name, max_new_tokens=cfg.sr_max_new_tokens,
-                                              mentions=prompt_mentions(cfg))
+                                              mentions=mentions)
             t0 = time.perf_counter()
             with Verifier() as verifier:
                 records = evaluate(self.tasks, policy, verifier)
@@ -384,7 +384,7 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
     log_path = out / LOG_FILE
 
     trainer = make_trainer(model, tokenizer, to_dataset(encoded), args,
-                           callbacks=_callbacks(cfg, tokenizer, stop_after, sr_checks, log_path))
+                           callbacks=_callbacks(cfg, tokenizer, stop_after, sr_checks, log_path, mentions))
     t0 = time.perf_counter()
     output = trainer.train(resume_from_checkpoint=str(resume_from) if resume_from else None)
     wall = time.perf_counter() - t0
