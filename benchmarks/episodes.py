@@ -27,7 +27,7 @@ from tqdm import tqdm
 from planner.verifier import Verifier
 from tgpo_embodied.episode import run_episode
 from tgpo_embodied.policy import PolicyRequest
-from tgpo_embodied.policy_choice import make_policy
+from tgpo_embodied.policy.choice import make_policy
 from tgpo_embodied.task import Task, load_tasks, write_json_atomic
 
 REPO = Path(__file__).resolve().parents[1]

@@ -2,7 +2,7 @@
 
 For each checkpoint (the first is the baseline of the ratios) and the same tasks: argmax accuracy and mean
 NLL of the reference completion's tokens, split into format tokens and the type and number of objects' first
-and repeated mentions (`tgpo_embodied.teacher_forcing`), and the share of first mentions right in every
+and repeated mentions (`tgpo_embodied.policy.teacher_forcing`), and the share of first mentions right in every
 token. One forward pass per task: a cheap signal of grounding while SR is still near 0.
 
     python benchmarks/grounding_accuracy.py --policy runs/sft-tiny/final [--policy OTHER ...] --data data
@@ -17,10 +17,10 @@ from pathlib import Path
 from task_args import add_task_arguments, load_split
 from tqdm import tqdm
 
-from tgpo_embodied.models import load_model
-from tgpo_embodied.prompt import card_mentions
+from tgpo_embodied.policy.models import load_model
+from tgpo_embodied.policy.prompt import card_mentions
+from tgpo_embodied.policy.teacher_forcing import TOKEN_CLASSES, teacher_forced_report
 from tgpo_embodied.task import write_json_atomic
-from tgpo_embodied.teacher_forcing import TOKEN_CLASSES, teacher_forced_report
 
 
 def table(results: dict[str, dict]) -> str:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import torch
 
-from tgpo_embodied import models
+from tgpo_embodied.policy import models
 from tgpo_embodied.task import iter_tasks, write_json_atomic
 from tgpo_embodied.training.data import PackedCollator, encode_tasks, tokenizer_corpus
 

@@ -25,7 +25,7 @@ from tqdm import tqdm
 from planner.verifier import Verifier
 from tgpo_embodied.data.probes import retemplated_tasks, sr_by_intent
 from tgpo_embodied.evaluation import evaluate
-from tgpo_embodied.policy_choice import PolicyChoiceError, make_policy
+from tgpo_embodied.policy.choice import PolicyChoiceError, make_policy
 from tgpo_embodied.task import write_json_atomic
 
 REPO = Path(__file__).resolve().parents[1]

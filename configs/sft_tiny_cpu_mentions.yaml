@@ -1,5 +1,5 @@
 # An experiment on stage 7's tasks (README, "The learned policy"): the prompt also lists the scene nodes the
-# instruction names by their type's words (`prompt_mentions`, tgpo_embodied/mentions.py):
+# instruction names by their type's words (`prompt_mentions`, tgpo_embodied/policy/mentions.py):
 #   tgpo train sft --config configs/sft_tiny_cpu_mentions.yaml --data data --out runs/sft-tiny-mentions
 # Everything else is sft_tiny_cpu_paraphrase4.yaml (stage 7: from the shipped checkpoint, 4,000 tasks of the
 # build's last 16,000 drawn with seed 7, 60% paraphrased), so stage 7 is its control.

@@ -23,8 +23,8 @@ def read_text(path: str, what: str) -> str:
 
 
 def resolve_policy(spec: str | None, verifier: object, **kwargs: object) -> object:
-    """`policy_choice.make_policy` for a command: a `--policy` that names no policy is a UsageError."""
-    from tgpo_embodied.policy_choice import PolicyChoiceError, make_policy
+    """`policy.choice.make_policy` for a command: a `--policy` that names no policy is a UsageError."""
+    from tgpo_embodied.policy.choice import PolicyChoiceError, make_policy
 
     try:
         return make_policy(spec, verifier, **kwargs)  # type: ignore[arg-type]

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from tgpo_embodied.cli_base import EXIT_OK, UsageError, resolve_policy
-from tgpo_embodied.policy_choice import policy_help
+from tgpo_embodied.policy.choice import policy_help
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_TASK = REPO / "examples" / "coffee_task.json"

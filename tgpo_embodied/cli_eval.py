@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from tgpo_embodied.cli_base import EXIT_OK, UsageError, resolve_policy
-from tgpo_embodied.policy_choice import policy_help
+from tgpo_embodied.policy.choice import policy_help
 
 SPLITS = ("train", "test-easy", "test-complex", "test-abstract", "test-human")
 
@@ -120,7 +120,7 @@ def decoding_rules(free_names: bool, free_format: bool, keep_repeats: bool) -> s
 def _record_in_card(policy: Any, args: argparse.Namespace, summary: dict[str, Any]) -> None:
     """Write this evaluation into the evaluated checkpoint's model card (`measured_results`, keyed by the task
     sets), so the numbers travel with the weights."""
-    from tgpo_embodied.models import update_card
+    from tgpo_embodied.policy.models import update_card
 
     path = getattr(policy, "path", None)
     if path is None:

@@ -15,7 +15,7 @@ import time
 from typing import Any
 
 from tgpo_embodied.cli_base import EXIT_OK, UsageError, resolve_policy
-from tgpo_embodied.policy_choice import DEFAULT_CHECKPOINT, default_checkpoint
+from tgpo_embodied.policy.choice import DEFAULT_CHECKPOINT, default_checkpoint
 
 
 def cmd_plan(args: argparse.Namespace) -> int:

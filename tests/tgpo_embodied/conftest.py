@@ -9,8 +9,8 @@ import pytest
 
 from scenes.graph import SceneGraph
 from scenes.reader import load_scene
-from tgpo_embodied.models import train_tokenizer
-from tgpo_embodied.prompt import corpus_texts
+from tgpo_embodied.policy.models import train_tokenizer
+from tgpo_embodied.policy.prompt import corpus_texts
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE_SCENE = ROOT / "examples" / "coffee_scene.json"

@@ -7,7 +7,7 @@ import random
 from pathlib import Path
 
 from scenes.reader import load_scene
-from tgpo_embodied.prompt import count_nodes, serialize_scene
+from tgpo_embodied.policy.prompt import count_nodes, serialize_scene
 from tgpo_embodied.task import Task
 from tgpo_embodied.training.augment import names_needed, subsample_tasks, subsampled_task
 from tgpo_embodied.training.config import SFTRunConfig

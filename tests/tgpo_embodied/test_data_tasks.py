@@ -17,7 +17,7 @@ from tgpo_embodied.data import wording as W
 from tgpo_embodied.data.personas import Persona
 from tgpo_embodied.data.tasks import HELD_OUT_NEED_PAIRS, composition_held_out, need_conditions, scene_info
 from tgpo_embodied.policy import PolicyRequest
-from tgpo_embodied.reference_policy import ReferencePolicy
+from tgpo_embodied.policy.reference import ReferencePolicy
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tgpo_embodied.models import build_tiny_model
+from tgpo_embodied.policy.models import build_tiny_model
 from tgpo_embodied.training.depth_expansion import ExpansionError, expand_depth, layer_sources
 
 SMALL = {"hidden_size": 32, "num_hidden_layers": 2, "num_attention_heads": 2, "num_key_value_heads": 1,

@@ -13,7 +13,7 @@ from scenes.reader import load_scene
 from skills.house import reserve_from_goal
 from tgpo_embodied.episode import run_episode, write_report
 from tgpo_embodied.policy import PolicyRequest
-from tgpo_embodied.reference_policy import ReferencePolicy
+from tgpo_embodied.policy.reference import ReferencePolicy
 from tgpo_embodied.task import Task, load_tasks
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"

@@ -12,9 +12,9 @@ from planner.goals import GoalSpec
 from planner.policy_output import parse_policy_output
 from planner.verifier import Verifier
 from scenes.reader import load_scene
-from tgpo_embodied.baselines import RandomPolicy
 from tgpo_embodied.evaluation import EvalRecord, evaluate, precondition_atoms, summarise, summary_markdown
-from tgpo_embodied.reference_policy import ReferencePolicy
+from tgpo_embodied.policy.random_policy import RandomPolicy
+from tgpo_embodied.policy.reference import ReferencePolicy
 from tgpo_embodied.task import Task, load_tasks, write_tasks
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -107,8 +107,8 @@ def test_tgpo_eval_rejects_unusable_input(tmp_path, capsys):
 def test_tgpo_eval_card_records_the_results_in_the_checkpoint(tmp_path):
     """`--card` writes the evaluation into the evaluated checkpoint's model card (JSON and README)."""
     from tgpo_embodied.cli import main
-    from tgpo_embodied.models import build_tiny_model, save_checkpoint, train_tokenizer
-    from tgpo_embodied.prompt import corpus_texts
+    from tgpo_embodied.policy.models import build_tiny_model, save_checkpoint, train_tokenizer
+    from tgpo_embodied.policy.prompt import corpus_texts
 
     scene = load_scene(EXAMPLES / "coffee_scene.json")
     tokenizer = train_tokenizer(corpus_texts([("do it", scene, None)]), vocab_size=400)
@@ -137,7 +137,7 @@ def test_two_evaluations_of_one_checkpoint_both_stay_in_its_card(tmp_path):
 
     from tgpo_embodied.cli_eval import _record_in_card
     from tgpo_embodied.evaluation import CategorySummary
-    from tgpo_embodied.models import update_card
+    from tgpo_embodied.policy.models import update_card
 
     path = tmp_path / "ckpt"
     path.mkdir()

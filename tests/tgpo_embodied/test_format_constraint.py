@@ -7,11 +7,11 @@ from __future__ import annotations
 import torch
 
 from planner.policy_output import parse_policy_output
-from tgpo_embodied.format_constraint import Free, OutputConstraint, allowed_tokens, format_step
-from tgpo_embodied.generation import generate, stop_token_ids
-from tgpo_embodied.models import build_tiny_model
-from tgpo_embodied.name_constraint import SceneNames
-from tgpo_embodied.prompt import build_prompt
+from tgpo_embodied.policy.format_constraint import Free, OutputConstraint, allowed_tokens, format_step
+from tgpo_embodied.policy.generation import generate, stop_token_ids
+from tgpo_embodied.policy.models import build_tiny_model
+from tgpo_embodied.policy.name_constraint import SceneNames
+from tgpo_embodied.policy.prompt import build_prompt
 
 SMALL = {"hidden_size": 32, "num_hidden_layers": 2, "num_attention_heads": 2, "num_key_value_heads": 1,
          "intermediate_size": 64, "max_position_embeddings": 2048}

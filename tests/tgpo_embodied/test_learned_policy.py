@@ -13,10 +13,10 @@ import torch
 from planner.policy_output import parse_policy_output
 from scenes.graph import SceneGraph
 from scenes.reader import load_scene
-from tgpo_embodied import models
-from tgpo_embodied.generation import generate, stop_token_ids
-from tgpo_embodied.learned_policy import LearnedPolicy
-from tgpo_embodied.models import (
+from tgpo_embodied.policy import PolicyRequest, SubgoalPolicy, models
+from tgpo_embodied.policy.generation import generate, stop_token_ids
+from tgpo_embodied.policy.learned import LearnedPolicy
+from tgpo_embodied.policy.models import (
     ModelUnavailable,
     build_tiny_model,
     load_checkpoint,
@@ -26,8 +26,7 @@ from tgpo_embodied.models import (
     smollm2_gguf_path,
     train_tokenizer,
 )
-from tgpo_embodied.policy import PolicyRequest, SubgoalPolicy
-from tgpo_embodied.prompt import (
+from tgpo_embodied.policy.prompt import (
     ANSWER_MARKER,
     SCENE_MARKER,
     build_messages,

@@ -6,11 +6,11 @@ from pathlib import Path
 
 from scenes.graph import Entity, SceneGraph
 from scenes.reader import load_scene
-from tgpo_embodied.learned_policy import LearnedPolicy
-from tgpo_embodied.mentions import instruction_words, mentioned_names, mentions_line, type_words
-from tgpo_embodied.models import build_tiny_model, save_checkpoint
 from tgpo_embodied.policy import PolicyRequest
-from tgpo_embodied.prompt import build_prompt, card_mentions, split_prompt
+from tgpo_embodied.policy.learned import LearnedPolicy
+from tgpo_embodied.policy.mentions import instruction_words, mentioned_names, mentions_line, type_words
+from tgpo_embodied.policy.models import build_tiny_model, save_checkpoint
+from tgpo_embodied.policy.prompt import build_prompt, card_mentions, split_prompt
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = {"hidden_size": 32, "num_hidden_layers": 2, "num_attention_heads": 2, "num_key_value_heads": 1,

@@ -6,10 +6,10 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tgpo_embodied.generation import generate
-from tgpo_embodied.models import build_tiny_model, train_tokenizer
-from tgpo_embodied.name_constraint import SceneNameConstraint, SceneNames
-from tgpo_embodied.prompt import build_prompt, corpus_texts
+from tgpo_embodied.policy.generation import generate
+from tgpo_embodied.policy.models import build_tiny_model, train_tokenizer
+from tgpo_embodied.policy.name_constraint import SceneNameConstraint, SceneNames
+from tgpo_embodied.policy.prompt import build_prompt, corpus_texts
 
 SMALL = {"hidden_size": 32, "num_hidden_layers": 2, "num_attention_heads": 2, "num_key_value_heads": 1,
          "intermediate_size": 64, "max_position_embeddings": 1024}
@@ -167,7 +167,7 @@ def test_an_atom_argument_has_its_parameters_pddl_type(scene, tokenizer):
 
 
 def test_a_predicate_head_that_runs_on_into_its_first_argument_types_it(scene):
-    from tgpo_embodied.format_constraint import format_step
+    from tgpo_embodied.policy.format_constraint import format_step
 
     text = ("### Task Decomposition ###\n1. Pick_up_mug_12\n\n### Subgoal Grounding ###\n1. Pick_up_mug_12\n"
             "   Subtask goal: ['(hold")

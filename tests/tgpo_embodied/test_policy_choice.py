@@ -7,10 +7,10 @@ from pathlib import Path
 import pytest
 
 from planner.verifier import Verifier
-from tgpo_embodied.baselines import RandomPolicy
-from tgpo_embodied.learned_policy import LearnedPolicy
-from tgpo_embodied.policy_choice import DEFAULT_CHECKPOINT, PolicyChoiceError, default_checkpoint, make_policy
-from tgpo_embodied.reference_policy import ReferencePolicy
+from tgpo_embodied.policy.choice import DEFAULT_CHECKPOINT, PolicyChoiceError, default_checkpoint, make_policy
+from tgpo_embodied.policy.learned import LearnedPolicy
+from tgpo_embodied.policy.random_policy import RandomPolicy
+from tgpo_embodied.policy.reference import ReferencePolicy
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +22,7 @@ def verifier():
 def test_default_is_the_shipped_checkpoint_or_a_clear_error(verifier, monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
     with monkeypatch.context() as patch:  # a checkout without it (a sparse clone, a wheel)
-        patch.setattr("tgpo_embodied.policy_choice.default_checkpoint", lambda: None)
+        patch.setattr("tgpo_embodied.policy.choice.default_checkpoint", lambda: None)
         with pytest.raises(PolicyChoiceError, match="tgpo train sft"):
             make_policy("default", verifier)
     path = default_checkpoint()
@@ -35,8 +35,8 @@ def test_default_is_the_shipped_checkpoint_or_a_clear_error(verifier, monkeypatc
 
 def test_a_trained_checkpoint_directory_is_a_learned_policy_that_knows_its_path(verifier, tmp_path):
     from scenes.reader import load_scene
-    from tgpo_embodied.models import build_tiny_model, save_checkpoint, train_tokenizer
-    from tgpo_embodied.prompt import corpus_texts
+    from tgpo_embodied.policy.models import build_tiny_model, save_checkpoint, train_tokenizer
+    from tgpo_embodied.policy.prompt import corpus_texts
 
     scene = load_scene(Path(__file__).resolve().parents[2] / "examples" / "coffee_scene.json")
     tokenizer = train_tokenizer(corpus_texts([("do it", scene, None)]), vocab_size=400)

@@ -11,7 +11,7 @@ from planner.policy_output import parse_policy_output
 from planner.verifier import Verifier
 from scenes.reader import load_scene
 from tgpo_embodied.policy import PolicyError, PolicyRequest, SubgoalPolicy
-from tgpo_embodied.reference_policy import ReferencePolicy, order_literals, realisations
+from tgpo_embodied.policy.reference import ReferencePolicy, order_literals, realisations
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 

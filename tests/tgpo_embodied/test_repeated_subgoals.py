@@ -12,9 +12,9 @@ from planner.policy_output import parse_policy_output
 from planner.verifier import Verifier
 from scenes.reader import load_scene
 from tgpo_embodied.evaluation import evaluate_task
-from tgpo_embodied.learned_policy import LearnedPolicy
 from tgpo_embodied.policy import Proposal
-from tgpo_embodied.repeated_subgoals import drop_repeated_subgoals, repeated_subgoals
+from tgpo_embodied.policy.learned import LearnedPolicy
+from tgpo_embodied.policy.repeated_subgoals import drop_repeated_subgoals, repeated_subgoals
 from tgpo_embodied.task import Task
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -130,7 +130,7 @@ def test_an_eval_record_scores_the_answer_and_keeps_the_decoded_text_and_what_wa
 
 def test_tgpo_eval_keep_repeats_turns_the_rule_off(verifier):
     from tgpo_embodied.cli import build_parser
-    from tgpo_embodied.policy_choice import default_checkpoint, make_policy
+    from tgpo_embodied.policy.choice import default_checkpoint, make_policy
 
     args = build_parser().parse_args(["eval", "--tasks", "test-easy", "--keep-repeats"])
     assert args.keep_repeats

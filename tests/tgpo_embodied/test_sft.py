@@ -12,9 +12,9 @@ from safetensors.torch import load_file
 from scenes.reader import load_scene
 from tgpo_embodied.cli import main
 from tgpo_embodied.data import generate_personas, generate_tasks
-from tgpo_embodied.models import load_checkpoint, load_tokenizer
 from tgpo_embodied.policy import PolicyRequest
-from tgpo_embodied.reference_policy import ReferencePolicy
+from tgpo_embodied.policy.models import load_checkpoint, load_tokenizer
+from tgpo_embodied.policy.reference import ReferencePolicy
 from tgpo_embodied.task import load_tasks, write_tasks
 from tgpo_embodied.training import ConfigError, config_from_dict, load_config
 from tgpo_embodied.training.data import PackedCollator, encode_tasks, example_texts, to_dataset

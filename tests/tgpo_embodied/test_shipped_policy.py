@@ -12,7 +12,7 @@ from planner.verifier import Verifier
 from tgpo_embodied.cli import main
 from tgpo_embodied.demo_tasks import demo_tasks
 from tgpo_embodied.policy import PolicyRequest
-from tgpo_embodied.policy_choice import default_checkpoint, make_policy
+from tgpo_embodied.policy.choice import default_checkpoint, make_policy
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "checkpoints" / "tgpo-tiny-sft"

@@ -10,10 +10,10 @@ import torch
 
 from planner.goals import GoalSpec
 from scenes.reader import load_scene
-from tgpo_embodied.models import build_tiny_model, train_tokenizer
-from tgpo_embodied.prompt import corpus_texts
+from tgpo_embodied.policy.models import build_tiny_model, train_tokenizer
+from tgpo_embodied.policy.prompt import corpus_texts
+from tgpo_embodied.policy.teacher_forcing import TOKEN_CLASSES, name_spans, teacher_forced_report, token_classes
 from tgpo_embodied.task import Task
-from tgpo_embodied.teacher_forcing import TOKEN_CLASSES, name_spans, teacher_forced_report, token_classes
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENE = ROOT / "examples" / "coffee_scene.json"
@@ -52,7 +52,7 @@ def test_report_rises_when_the_model_has_learned_the_task(task):
     assert set(before["classes"]) == set(TOKEN_CLASSES) and before["tasks"] == 1
     assert before["classes"]["first type"]["tokens"] > 0 and before["classes"]["repeat number"]["tokens"] > 0
     # memorise the one example: every class's accuracy must then rise to (nearly) 1
-    from tgpo_embodied.prompt import build_prompt, completion_text, encode_example
+    from tgpo_embodied.policy.prompt import build_prompt, completion_text, encode_example
 
     prompt_ids, completion_ids = encode_example(tokenizer, build_prompt(task.instruction, task.scene, tokenizer),
                                                 completion_text(OUTPUT))

@@ -78,7 +78,7 @@ class Annotator:
 
     def __init__(self, setup: WorkerSetup):
         from planner.verifier import Verifier
-        from tgpo_embodied.reference_policy import ReferencePolicy
+        from tgpo_embodied.policy.reference import ReferencePolicy
 
         self.setup = setup
         root = Path(setup.out)

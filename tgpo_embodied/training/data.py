@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from tgpo_embodied.prompt import build_prompt, completion_text, encode_completion, split_prompt
+from tgpo_embodied.policy.prompt import build_prompt, completion_text, encode_completion, split_prompt
 from tgpo_embodied.task import Task
 
 
@@ -188,7 +188,7 @@ class PackedCollator:
 
 def tokenizer_corpus(tasks: Sequence[Task], limit: int) -> list[str]:
     """Texts to train the tiny tier's tokenizer on: the first `limit` tasks (instruction, scene, reference)."""
-    from tgpo_embodied.prompt import corpus_texts
+    from tgpo_embodied.policy.prompt import corpus_texts
 
     return corpus_texts([(t.instruction, t.scene, t.reference_output) for t in tasks[:limit]])
 

@@ -103,7 +103,7 @@ def build_model_and_tokenizer(cfg: SFTRunConfig, tasks: list[Any], resume_from: 
     is rebuilt with the same shape; the Trainer then loads the weights)."""
     import torch
 
-    from tgpo_embodied import models
+    from tgpo_embodied.policy import models
 
     dtype = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}[cfg.dtype]
     if cfg.model == "tiny":
@@ -173,7 +173,7 @@ def prompt_mentions(cfg: SFTRunConfig) -> bool:
     training a checkpoint keeps the prompt it learned."""
     if cfg.prompt_mentions is not None:
         return cfg.prompt_mentions
-    from tgpo_embodied.prompt import card_mentions
+    from tgpo_embodied.policy.prompt import card_mentions
 
     return card_mentions(_json_object(Path(cfg.model) / "tgpo_card.json"))
 
@@ -243,7 +243,7 @@ def _callbacks(cfg: SFTRunConfig, tokenizer: Any, stop_after: int | None, sr_che
         def run(self, model: Any, step: int) -> None:
             from planner.verifier import Verifier
             from tgpo_embodied.evaluation import evaluate, summarise
-            from tgpo_embodied.learned_policy import LearnedPolicy
+            from tgpo_embodied.policy.learned import LearnedPolicy
 
             policy = LearnedPolicy.from_model(model, tokenizer, cfg.name, max_new_tokens=cfg.sr_max_new_tokens,
                                               mentions=mentions)
@@ -338,7 +338,7 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
     as an uninterrupted run). `stop_after` ends the run after that many steps with a checkpoint (an interruption)."""
     from accelerate import PartialState
 
-    from tgpo_embodied import models
+    from tgpo_embodied.policy import models
     from tgpo_embodied.training.augment import subsample_tasks
     from tgpo_embodied.training.data import encode_tasks, to_dataset
     from tgpo_embodied.training.paraphrase import paraphrase_tasks

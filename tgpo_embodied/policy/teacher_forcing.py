@@ -23,7 +23,7 @@ from typing import Any
 
 import torch
 
-from tgpo_embodied.prompt import build_prompt, completion_text, encode_prompt, end_of_completion
+from tgpo_embodied.policy.prompt import build_prompt, completion_text, encode_prompt, end_of_completion
 from tgpo_embodied.task import Task
 
 TOKEN_CLASSES = ("format", "first type", "first number", "repeat type", "repeat number")

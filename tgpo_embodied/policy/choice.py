@@ -25,7 +25,7 @@ class PolicyChoiceError(ValueError):
 
 def default_checkpoint() -> Path | None:
     """The shipped checkpoint: ./checkpoints/tgpo-tiny-sft, else the one in the source tree, else None."""
-    for root in (Path.cwd(), Path(__file__).resolve().parents[1]):
+    for root in (Path.cwd(), Path(__file__).resolve().parents[2]):
         path = root / DEFAULT_CHECKPOINT
         if (path / "config.json").is_file():
             return path
@@ -45,13 +45,13 @@ def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, 
     writing the output layout for it, `keep_repeats` answers with the decoded text, repeated subgoals and all
     (each to measure what that rule adds)."""
     if spec == "reference":
-        from tgpo_embodied.reference_policy import ReferencePolicy
+        from tgpo_embodied.policy.reference import ReferencePolicy
 
         return ReferencePolicy(verifier)
     if spec == "random":
         if not allow_random:
             raise PolicyChoiceError("--policy random is only for tgpo eval (a lower bound)")
-        from tgpo_embodied.baselines import RandomPolicy
+        from tgpo_embodied.policy.random_policy import RandomPolicy
 
         return RandomPolicy()
     if spec in (None, "default"):
@@ -66,8 +66,8 @@ def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, 
         if not Path(spec).is_dir() and ("/" in spec or spec.startswith(".")):
             raise PolicyChoiceError(f"--policy {spec}: not a checkpoint directory (or one of "
                                     f"{', '.join(NAMED_POLICIES[:2 + allow_random])})")
-    from tgpo_embodied.learned_policy import LearnedPolicy
-    from tgpo_embodied.models import ModelUnavailable
+    from tgpo_embodied.policy.learned import LearnedPolicy
+    from tgpo_embodied.policy.models import ModelUnavailable
 
     try:
         return LearnedPolicy(target, max_new_tokens=max_new_tokens, ground_names=not free_names,

@@ -24,7 +24,7 @@ from planner.goals import AllOf, AnyOf, Condition
 from planner.policy_output import PolicyOutput, Subgoal
 from planner.state import state_from_scene
 from planner.verifier import VerificationResult, Verifier
-from tgpo_embodied.policy import PolicyError, PolicyRequest
+from tgpo_embodied.policy.interface import PolicyError, PolicyRequest
 
 #: Goal predicates whose achievement needs a tool or device that the goal does not name;
 #: the capability flags that make an object one (the subgoal lists them as related objects).

@@ -12,7 +12,7 @@ import random
 from planner.atoms import Literal
 from planner.policy_output import PolicyOutput, Subgoal
 from planner.state import receptacles
-from tgpo_embodied.policy import PolicyRequest
+from tgpo_embodied.policy.interface import PolicyRequest
 
 
 class RandomPolicy:

@@ -23,7 +23,7 @@ from __future__ import annotations
 import dataclasses
 
 from planner.policy_output import PolicyOutput, parse_policy_output
-from tgpo_embodied.policy import Proposal
+from tgpo_embodied.policy.interface import Proposal
 
 
 def repeated_subgoals(output: PolicyOutput) -> tuple[int, ...]:

@@ -23,9 +23,9 @@ from typing import Any
 import torch
 from transformers import GenerationConfig, LogitsProcessorList
 
-from tgpo_embodied.format_constraint import OutputConstraint
-from tgpo_embodied.name_constraint import SceneNames
-from tgpo_embodied.prompt import encode_prompt
+from tgpo_embodied.policy.format_constraint import OutputConstraint
+from tgpo_embodied.policy.name_constraint import SceneNames
+from tgpo_embodied.policy.prompt import encode_prompt
 
 
 @dataclass(frozen=True)

@@ -11,12 +11,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from tgpo_embodied.generation import Completion, generate
-from tgpo_embodied.models import load_model
-from tgpo_embodied.name_constraint import SceneNames
-from tgpo_embodied.policy import PolicyRequest, Proposal
-from tgpo_embodied.prompt import build_prompt, card_mentions
-from tgpo_embodied.repeated_subgoals import drop_repeated_subgoals
+from tgpo_embodied.policy.generation import Completion, generate
+from tgpo_embodied.policy.interface import PolicyRequest, Proposal
+from tgpo_embodied.policy.models import load_model
+from tgpo_embodied.policy.name_constraint import SceneNames
+from tgpo_embodied.policy.prompt import build_prompt, card_mentions
+from tgpo_embodied.policy.repeated_subgoals import drop_repeated_subgoals
 
 
 class LearnedPolicy:

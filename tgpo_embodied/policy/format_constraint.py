@@ -41,7 +41,7 @@ import torch
 from transformers import LogitsProcessor
 
 from planner.policy_output import GOAL_LABEL, GROUNDING_HEADER, RELATED_LABEL, TRACE_HEADER
-from tgpo_embodied.name_constraint import Decision, SceneNameConstraint, SceneNames
+from tgpo_embodied.policy.name_constraint import Decision, SceneNameConstraint, SceneNames
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,7 @@ from typing import Any
 
 from planner.policy_output import PolicyOutput, parse_policy_output
 from scenes.graph import Actor, Entity, SceneGraph
-from tgpo_embodied.mentions import MENTIONS_PREFIX, mentions_line
+from tgpo_embodied.policy.mentions import MENTIONS_PREFIX, mentions_line
 
 SYSTEM_PROMPT = (
     "You plan household tasks for a robot (agent_0) from a scene graph. Write '### Task Decomposition ###' "
