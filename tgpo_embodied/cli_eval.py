@@ -18,15 +18,17 @@ from tgpo_embodied.cli_base import EXIT_OK, UsageError, resolve_policy
 from tgpo_embodied.policy.choice import policy_help
 
 SPLITS = ("train", "test-easy", "test-complex", "test-abstract", "test-human")
+#: Built-in task suites: BEHAVIOR-1K challenge tasks, the paper's recombined tasks, the hand-written real-scene set.
+SUITES = ("behavior", "recombined", "real")
 
 
 def resolve_tasks(specs: list[str], data_dir: Path) -> list[Any]:
-    """Tasks from JSONL/JSON files, folders of them, split names (in `data_dir`) and suites (behavior, recombined)."""
+    """Tasks from JSONL/JSON files, folders of them, split names (in `data_dir`) and suites (SUITES)."""
     from tgpo_embodied.task import TaskError, load_tasks
 
     tasks: list[Any] = []
     for spec in specs:
-        if spec in ("behavior", "recombined"):
+        if spec in SUITES:
             tasks.extend(_suite(spec))
             continue
         path = Path(spec)
@@ -40,7 +42,8 @@ def resolve_tasks(specs: list[str], data_dir: Path) -> list[Any]:
             files = [path]
         else:
             hint = f" (a split name looks in {data_dir}; build one with 'tgpo data build')" if spec in SPLITS else ""
-            raise UsageError(f"no task file, folder or split {spec!r}{hint}")
+            raise UsageError(f"no task file, folder, split or suite {spec!r}{hint} "
+                             f"(suites: {', '.join(SUITES)})")
         for file in files:
             try:
                 tasks.extend(load_tasks(file))
@@ -52,6 +55,8 @@ def resolve_tasks(specs: list[str], data_dir: Path) -> list[Any]:
 
 
 def _suite(name: str) -> list[Any]:
+    if name == "real":
+        return _real_suite()
     from tgpo_embodied.behavior import CHALLENGE_ACTIVITIES
     from tgpo_embodied.behavior.recombine import RECOMBINED_TASKS
     from tgpo_embodied.behavior.tasks import named_task
@@ -60,6 +65,19 @@ def _suite(name: str) -> list[Any]:
         return [named_task(f"recombined:{i}") for i in range(1, len(RECOMBINED_TASKS) + 1)]
     # activities whose whole goal lies outside the domain have nothing to measure
     return [t for t in (named_task(f"behavior:{a}") for a in CHALLENGE_ACTIVITIES) if t.goal.conditions]
+
+
+def _real_suite() -> list[Any]:
+    """The hand-written tasks over the 20 real demo scenes (`TGPO_DEMO_DIR` points at another fixtures folder)."""
+    import os
+
+    from tgpo_embodied.data.real_scenes import DEFAULT_DEMO_DIR, real_scene_tasks
+    from tgpo_embodied.task import TaskError
+
+    try:
+        return real_scene_tasks(os.environ.get("TGPO_DEMO_DIR", DEFAULT_DEMO_DIR))
+    except TaskError as err:
+        raise UsageError(str(err)) from None
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
@@ -161,7 +179,7 @@ def add_eval_parser(sub: Any) -> None:
                         "earlier one (measures what that rule adds)")
     e.add_argument("--tasks", nargs="+", required=True, metavar="FILE_OR_SPLIT",
                    help="task files (.jsonl/.json), folders of .jsonl files, split names "
-                        f"({', '.join(SPLITS)}, looked up in --data) or suites (behavior, recombined)")
+                        f"({', '.join(SPLITS)}, looked up in --data) or suites (behavior, recombined, real)")
     e.add_argument("--data", default="data", help="folder of the splits (default data)")
     e.add_argument("--seeds", type=int, default=1, help="outputs per task, seeds 0..N-1 (default 1)")
     e.add_argument("--limit", type=int, help="evaluate only the first N tasks")

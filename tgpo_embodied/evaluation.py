@@ -24,7 +24,7 @@ from tgpo_embodied.policy import PolicyError, PolicyRequest, SubgoalPolicy, prop
 from tgpo_embodied.task import Task
 
 #: Column order of the paper's tables (tab:main_results, tab:learning_comparison), then our extra suites.
-CATEGORY_ORDER = ("easy", "complex", "abstract", "human", "behavior", "recombined", "example")
+CATEGORY_ORDER = ("easy", "complex", "abstract", "human", "real", "behavior", "recombined", "example")
 
 
 @dataclass

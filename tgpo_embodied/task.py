@@ -21,7 +21,7 @@ from planner.state import state_from_scene
 from scenes.graph import SceneGraph, SceneGraphError
 from scenes.reader import load_scene
 
-CATEGORIES = ("easy", "complex", "abstract", "human", "behavior", "recombined", "example")
+CATEGORIES = ("easy", "complex", "abstract", "human", "real", "behavior", "recombined", "example")
 
 
 class TaskError(ValueError):
