@@ -364,6 +364,17 @@ def load_tokenizer(path: str | Path) -> Any:
     return AutoTokenizer.from_pretrained(str(path), local_files_only=True)
 
 
+def _register_model_type(path: Path) -> None:
+    """Make transformers' auto classes know a checkpoint's model type where it is one of ours (the language prior's
+    `tgpo_prior_qwen2`, registered when `language_prior` is imported)."""
+    try:
+        model_type = json.loads((path / "config.json").read_text(encoding="utf-8")).get("model_type")
+    except (OSError, ValueError):
+        return
+    if model_type == "tgpo_prior_qwen2":
+        import tgpo_embodied.policy.language_prior  # noqa: F401  (registers the model type)
+
+
 def load_checkpoint(path: str | Path, *, device: str | torch.device | None = None,
                     dtype: torch.dtype | None = None) -> Checkpoint:
     """A checkpoint written by `save_checkpoint` (or any local transformers directory: the card is then empty)."""
@@ -371,6 +382,7 @@ def load_checkpoint(path: str | Path, *, device: str | torch.device | None = Non
     if not path.is_dir():
         raise FileNotFoundError(f"no checkpoint directory at {path}")
     tokenizer = load_tokenizer(path)
+    _register_model_type(path)
     kwargs: dict[str, Any] = {"local_files_only": True, "use_safetensors": True}
     if dtype is not None:
         kwargs["dtype"] = dtype

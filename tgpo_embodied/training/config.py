@@ -97,6 +97,13 @@ class SFTRunConfig:
     #: (`training/depth_expansion.py`; null: keep its depth). A new tiny model's depth is
     #: `tiny: {num_hidden_layers: N}`.
     expand_layers: int | None = None
+    #: Give the model the frozen MiniLM language prior (`policy/language_prior.py`: projected encoder vectors of
+    #: the instruction's words and sentence and of the scene's type words added to their tokens' embeddings;
+    #: zero at first, so a checkpoint starts from its own outputs). A checkpoint that has it keeps it.
+    language_prior: bool = False
+    #: With the prior: share of the instructions' words whose tokens are replaced by an unknown token (their
+    #: vectors kept), so the decoder learns to read a word from its vector (`training.data.drop_instruction_words`).
+    prior_word_dropout: float = 0.0
     #: Where `tgpo plan` finds the run by default is a copy the user makes; `name` goes into the model card.
     name: str = "tgpo-sft"
     dataloader_workers: int = 0
@@ -133,6 +140,11 @@ class SFTRunConfig:
         need(0 <= self.paraphrase_share <= 1, f"paraphrase_share must be in [0, 1], got {self.paraphrase_share}")
         need(0 < self.paraphrase_rate <= 1, f"paraphrase_rate must be in (0, 1], got {self.paraphrase_rate}")
         need(self.sr_eval_steps >= 0 and self.sr_eval_tasks >= 1, "sr_eval_steps >= 0 and sr_eval_tasks >= 1")
+        need(0 <= self.prior_word_dropout < 1, f"prior_word_dropout must be in [0, 1), got {self.prior_word_dropout}")
+        need(self.prior_word_dropout == 0 or self.language_prior,
+             "prior_word_dropout needs language_prior: true (the dropped words are read from their vectors)")
+        need(not self.language_prior or self.model not in MODEL_TIERS,
+             "language_prior extends a trained checkpoint (a directory): train the tiny tier first")
         need(self.vocab_size >= 300, "vocab_size must be >= 300 (256 bytes + specials)")
         need(self.cpu_threads is None or self.cpu_threads >= 1, "cpu_threads must be >= 1 (or null)")
         need(isinstance(self.tiny, dict), "tiny: must be a mapping of Qwen2 config overrides")

@@ -9,6 +9,7 @@ mask into labels (-100 on the prompt) and builds the attention mask of packed ro
 
 from __future__ import annotations
 
+import random
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -63,10 +64,49 @@ def example_texts(task: Task, tokenizer: Any, *, mentions: bool = False) -> tupl
     return build_prompt(task.instruction, task.scene, tokenizer, mentions=mentions), completion
 
 
+#: One piece of a row: token ids, completion mask, and (with the language prior) each token's phrase and sentence
+#: ("" for none; `policy.language_prior.text_phrases`).
+Piece = tuple[list[int], list[int], list[str], list[str]]
+
+
+def _piece(tokenizer: Any, text: str, prior: bool) -> tuple[list[int], list[str], list[str]]:
+    """Ids of a prompt piece and, with `prior`, the language prior's phrase and sentence per token."""
+    if not prior:
+        return list(tokenizer(text, add_special_tokens=False)["input_ids"]), [], []
+    from tgpo_embodied.policy.language_prior import text_phrases
+
+    ids, phrase, sentence = text_phrases(tokenizer, text, scene=True)
+    return ids, [p or "" for p in phrase], [s or "" for s in sentence]
+
+
+def drop_instruction_words(ids: list[int], phrase: list[str], sentence: list[str], rate: float, unknown: int,
+                           rng: random.Random) -> list[int]:
+    """`ids` with the tokens of a share `rate` of the instruction's words (runs of tokens with the same phrase
+    inside the instruction's sentence span) replaced by `unknown`, their prior vectors kept: a word the decoder
+    cannot read must be understood from its vector, as a word it never saw is at test time."""
+    out = list(ids)
+    i = 0
+    while i < len(ids):
+        if phrase[i] and sentence[i]:
+            j = i
+            while j < len(ids) and phrase[j] == phrase[i] and sentence[j]:
+                j += 1
+            if rng.random() < rate:
+                out[i:j] = [unknown] * (j - i)
+            i = j
+        else:
+            i += 1
+    return out
+
+
 def _segments(tasks: Sequence[Task], tokenizer: Any, out: EncodedSet, max_length: int, overlong: str,
-              mentions: bool) -> dict[str, tuple[list[int], list[tuple[list[int], list[int]]]]]:
-    """Per distinct prompt prefix (one house): its ids and each task's (ids, completion mask) after it."""
-    groups: dict[str, tuple[list[int], list[tuple[list[int], list[int]]]]] = {}
+              mentions: bool, prior: bool = False, word_dropout: float = 0.0,
+              seed: int = 0) -> dict[str, tuple[Piece, list[Piece]]]:
+    """Per distinct prompt prefix (one house): its piece and each task's piece (ids, completion mask, prior
+    phrases) after it."""
+    groups: dict[str, tuple[Piece, list[Piece]]] = {}
+    rng = random.Random(seed)
+    unknown = tokenizer.pad_token_id if tokenizer.pad_token_id is not None else tokenizer.eos_token_id
     for task in tasks:
         texts = example_texts(task, tokenizer, mentions=mentions)
         if texts is None:
@@ -75,21 +115,26 @@ def _segments(tasks: Sequence[Task], tokenizer: Any, out: EncodedSet, max_length
         prompt, completion = texts
         prefix, task_part = split_prompt(prompt)
         if prefix not in groups:
-            groups[prefix] = (list(tokenizer(prefix, add_special_tokens=False)["input_ids"]), [])
-        prefix_ids, members = groups[prefix]
-        part_ids = list(tokenizer(task_part, add_special_tokens=False)["input_ids"])
+            prefix_ids, prefix_phrase, prefix_sentence = _piece(tokenizer, prefix, prior)
+            groups[prefix] = ((prefix_ids, [0] * len(prefix_ids), prefix_phrase, prefix_sentence), [])
+        (prefix_ids, _, _, _), members = groups[prefix]
+        part_ids, part_phrase, part_sentence = _piece(tokenizer, task_part, prior)
+        if prior and word_dropout > 0:
+            part_ids = drop_instruction_words(part_ids, part_phrase, part_sentence, word_dropout, int(unknown), rng)
         completion_ids = encode_completion(tokenizer, completion)
         ids = part_ids + completion_ids
         mask = [0] * len(part_ids) + [1] * len(completion_ids)
+        none = [""] * len(completion_ids) if prior else []
+        phrase, sentence = part_phrase + none, part_sentence + none
         total = len(prefix_ids) + len(ids)
         if total > max_length:
             if overlong == "drop" or len(prefix_ids) + len(part_ids) >= max_length:
                 out.overlong_dropped += 1
                 continue
             keep = max_length - len(prefix_ids)
-            ids, mask = ids[:keep], mask[:keep]
+            ids, mask, phrase, sentence = ids[:keep], mask[:keep], phrase[:keep], sentence[:keep]
             out.overlong_truncated += 1
-        members.append((ids, mask))
+        members.append((ids, mask, phrase, sentence))
         out.examples += 1
         out.tokens += len(prefix_ids) + len(ids)
         out.completion_tokens += sum(mask)
@@ -98,7 +143,8 @@ def _segments(tasks: Sequence[Task], tokenizer: Any, out: EncodedSet, max_length
 
 
 def encode_tasks(tasks: Sequence[Task], tokenizer: Any, *, max_length: int, overlong: str = "drop",
-                 pack_tokens: int = 0, mentions: bool = False) -> EncodedSet:
+                 pack_tokens: int = 0, mentions: bool = False, prior: bool = False, word_dropout: float = 0.0,
+                 seed: int = 0) -> EncodedSet:
     """Rows `{"input_ids", "completion_mask", "segment_ids"}` from the tasks with a reference output.
 
     Without packing (`pack_tokens=0`) each task is its own row: prompt + completion, exactly the ids decoding
@@ -109,24 +155,35 @@ def encode_tasks(tasks: Sequence[Task], tokenizer: Any, *, max_length: int, over
     alone, and the scene (85% of a task's tokens) is read once for several tasks.
 
     An example longer than `max_length` is dropped (`overlong="drop"`) or cut to its first `max_length` tokens
-    (`"truncate"`); a row is never fully masked.
+    (`"truncate"`); a row is never fully masked. With `prior` (a model with the language prior,
+    `policy.language_prior`) each row also has `prior_phrase` and `prior_sentence`: per token, the text whose
+    encoder vector it gets ("" for none), which `PackedCollator` turns into the model's prior inputs, and
+    `word_dropout` replaces that share of the instructions' words by an unknown token (`drop_instruction_words`,
+    drawn with `seed`).
     """
     out = EncodedSet(tasks=len(tasks))
     limit = max(pack_tokens, 0)
-    for prefix_ids, members in _segments(tasks, tokenizer, out, max_length, overlong, mentions).values():
+    for prefix, members in _segments(tasks, tokenizer, out, max_length, overlong, mentions, prior,
+                                         word_dropout, seed).values():
+        prefix_ids = prefix[0]
         row: dict[str, Any] | None = None
-        for ids, mask in members:
+        for ids, mask, phrase, sentence in members:
             fits = row is not None and len(row["input_ids"]) + len(ids) <= min(limit, max_length)
             if not fits:
                 if row is not None:
                     out.rows.append(row)
                 row = {"input_ids": list(prefix_ids), "completion_mask": [0] * len(prefix_ids),
                        "segment_ids": [0] * len(prefix_ids)}
+                if prior:
+                    row["prior_phrase"], row["prior_sentence"] = list(prefix[2]), list(prefix[3])
             assert row is not None
             segment = row["segment_ids"][-1] + 1
             row["input_ids"] += ids
             row["completion_mask"] += mask
             row["segment_ids"] += [segment] * len(ids)
+            if prior:
+                row["prior_phrase"] += phrase
+                row["prior_sentence"] += sentence
         if row is not None:
             out.rows.append(row)
     out.row_tokens = sum(len(r["input_ids"]) for r in out.rows)
@@ -137,8 +194,10 @@ def to_dataset(encoded: EncodedSet) -> Any:
     """The rows as a `datasets.Dataset` (columns input_ids, completion_mask, segment_ids)."""
     from datasets import Dataset
 
-    return Dataset.from_dict({key: [r[key] for r in encoded.rows]
-                              for key in ("input_ids", "completion_mask", "segment_ids")})
+    keys = ["input_ids", "completion_mask", "segment_ids"]
+    if encoded.rows and "prior_phrase" in encoded.rows[0]:
+        keys += ["prior_phrase", "prior_sentence"]
+    return Dataset.from_dict({key: [r[key] for r in encoded.rows] for key in keys})
 
 
 @dataclass
@@ -183,7 +242,15 @@ class PackedCollator:
                 pad = torch.arange(n, width)
                 allowed[b, 0, pad, pad] = True  # a padding row must see something (no NaN); its label is -100
         mask = allowed if allowed is not None else plain_mask
-        return {"input_ids": input_ids, "attention_mask": mask, "position_ids": positions, "labels": labels}
+        batch_out = {"input_ids": input_ids, "attention_mask": mask, "position_ids": positions, "labels": labels}
+        if "prior_phrase" in rows[0]:
+            from tgpo_embodied.policy.language_prior import prior_batch
+
+            prior = prior_batch([[t or None for t in r["prior_phrase"]] for r in rows],
+                                [[t or None for t in r["prior_sentence"]] for r in rows], width)
+            batch_out.update(prior_vectors=prior.vectors, prior_phrase_index=prior.phrase_index,
+                             prior_sentence_index=prior.sentence_index)
+        return batch_out
 
 
 def tokenizer_corpus(tasks: Sequence[Task], limit: int) -> list[str]:
@@ -193,4 +260,5 @@ def tokenizer_corpus(tasks: Sequence[Task], limit: int) -> list[str]:
     return corpus_texts([(t.instruction, t.scene, t.reference_output) for t in tasks[:limit]])
 
 
-__all__ = ["EncodedSet", "PackedCollator", "encode_tasks", "example_texts", "to_dataset", "tokenizer_corpus"]
+__all__ = ["EncodedSet", "PackedCollator", "drop_instruction_words", "encode_tasks", "example_texts", "to_dataset",
+           "tokenizer_corpus"]

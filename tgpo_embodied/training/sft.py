@@ -139,6 +139,15 @@ def build_model_and_tokenizer(cfg: SFTRunConfig, tasks: list[Any], resume_from: 
             raise TrainingError(f"{cfg.model}: {err}") from None
         if model is not checkpoint.model:  # a checkpoint already that deep is trained as it is
             base = f"{cfg.model}, expanded to {cfg.expand_layers} layers"
+    if cfg.language_prior:
+        from tgpo_embodied.policy.language_prior import has_prior, with_language_prior
+
+        if not has_prior(model):
+            try:
+                model = with_language_prior(model)
+            except ValueError as err:
+                raise TrainingError(f"language_prior: {cfg.model}: {err}") from None
+            base = f"{base}, with the MiniLM language prior added"
     model.train()
     return model, checkpoint.tokenizer, base
 
@@ -365,8 +374,12 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
                                cfg.seed)
     examples = paraphrase_tasks(examples, cfg.paraphrase_share, cfg.paraphrase_rate, cfg.seed)
     mentions = prompt_mentions(cfg)
+    from tgpo_embodied.policy.language_prior import PRIOR_ENCODER, has_prior
+
+    prior = has_prior(model)
     encoded = encode_tasks(examples, tokenizer, max_length=cfg.max_length, overlong=cfg.overlong,
-                           pack_tokens=cfg.pack_tokens, mentions=mentions)
+                           pack_tokens=cfg.pack_tokens, mentions=mentions, prior=prior,
+                           word_dropout=cfg.prior_word_dropout, seed=cfg.seed)
     if not encoded.rows:
         raise TrainingError(f"no usable training examples in {len(tasks)} tasks ({encoded.stats()})")
     stats = encoded.stats()
@@ -416,7 +429,8 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
             "base_model": base, "stage": "sft",
             "command": command or " ".join(sys.argv),
             "data": str(cfg.data), "data_seed": _data_seed(Path(cfg.data)), "train_seed": cfg.seed,
-            "config": cfg.to_dict(), "data_stats": stats, "prompt": {"mentions": mentions},
+            "config": cfg.to_dict(), "data_stats": stats,
+            "prompt": {"mentions": mentions, **({"language_prior": PRIOR_ENCODER} if prior else {})},
             "training": {"steps": trainer.state.global_step, "steps_per_epoch": steps_per_epoch,
                          "epochs_done": round(trainer.state.epoch or 0.0, 3),
                          "final_loss": losses[-1][1] if losses else None,
