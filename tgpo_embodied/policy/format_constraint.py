@@ -344,29 +344,31 @@ class OutputConstraint(LogitsProcessor):
 
     def __call__(self, input_ids: torch.LongTensor, scores: torch.FloatTensor) -> torch.FloatTensor:
         for row in range(scores.shape[0]):
-            decisions: list[Decision] = []
-            fixed = False
-            if self.follow_format:
-                completion = self.tokenizer.decode(input_ids[row, self.starts[row]:].tolist(),
-                                                   skip_special_tokens=True)
-                step = format_step(completion)
-                if step is not None:
-                    decisions.append(allowed_tokens(step, self.tokenizer, self.stops, self.names[row]))
-                    fixed = step.free is None
-            if not fixed and self.names[row] is not None:
-                named = self._scene_names.decide(input_ids[row], self.names[row])
-                if named is not None:
-                    decisions.append(named)
-            _apply(scores, row, decisions)
+            _apply(scores, row, self.decisions(row, input_ids[row])[1])
         return scores
 
+    def decisions(self, row: int, ids: torch.LongTensor) -> tuple[FormatStep | None, list[Decision]]:
+        """The format step (None: off the format, or not followed) and the decisions of row `row` after its ids so
+        far (`ids`: 1-D, the row's completion from `starts[row]` on; the names look at its last tokens)."""
+        decisions: list[Decision] = []
+        step = None
+        if self.follow_format:
+            step = format_step(self.tokenizer.decode(ids[self.starts[row]:].tolist(), skip_special_tokens=True))
+            if step is not None:
+                decisions.append(allowed_tokens(step, self.tokenizer, self.stops, self.names[row]))
+        if (step is None or step.free is not None) and self.names[row] is not None:
+            named = self._scene_names.decide(ids, self.names[row])
+            if named is not None:
+                decisions.append(named)
+        return step, decisions
 
-def _apply(scores: torch.FloatTensor, row: int, decisions: list[Decision]) -> None:
-    """Mask row `row` of `scores` by every decision; a decision that would leave nothing allowed is dropped,
-    later ones (the names) first, so the format always holds."""
+
+def allowed_mask(decisions: Sequence[Decision], size: int) -> torch.Tensor | None:
+    """The tokens (a bool mask over `size` ids) every decision allows, None when there is none; a decision that
+    would leave nothing allowed is dropped, later ones (the names) first, so the format always holds."""
     if not decisions:
-        return
-    allowed = torch.ones(scores.shape[1], dtype=torch.bool)
+        return None
+    allowed = torch.ones(size, dtype=torch.bool)
     for decision in decisions:
         mask = torch.zeros_like(allowed) if decision.only is not None else torch.ones_like(allowed)
         if decision.only is not None:
@@ -374,7 +376,14 @@ def _apply(scores: torch.FloatTensor, row: int, decisions: list[Decision]) -> No
         mask[decision.forbid] = False
         if bool((allowed & mask).any()):
             allowed &= mask
-    scores[row, ~allowed.to(scores.device)] = float("-inf")
+    return allowed
 
 
-__all__ = ["Fixed", "FormatStep", "OutputConstraint", "allowed_tokens", "format_step"]
+def _apply(scores: torch.FloatTensor, row: int, decisions: list[Decision]) -> None:
+    """Mask row `row` of `scores` by every decision (`allowed_mask`)."""
+    allowed = allowed_mask(decisions, scores.shape[1])
+    if allowed is not None:
+        scores[row, ~allowed.to(scores.device)] = float("-inf")
+
+
+__all__ = ["Fixed", "FormatStep", "OutputConstraint", "allowed_mask", "allowed_tokens", "format_step"]
