@@ -138,7 +138,7 @@ def test_micro_sft_loss_falls_and_writes_policy_log_plot_card(data_dir, tmp_path
     checkpoint = load_checkpoint(result.out / FINAL_DIR)
     assert checkpoint.card["command"] == "pytest micro" and checkpoint.card["config"]["max_steps"] == 30
     assert "measured_results" in checkpoint.card and checkpoint.card["training"]["steps"] == 30
-    assert checkpoint.card["prompt"] == {"mentions": False}
+    assert checkpoint.card["prompt"] == {"mentions": False, "scene_format": "tree"}
     written = [p.name for p in result.out.rglob("*") if p.is_file()]
     assert not [n for n in written if n in PICKLED or n.endswith((".pt", ".pth", ".bin", ".pkl"))]
 

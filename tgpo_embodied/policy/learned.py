@@ -15,7 +15,7 @@ from tgpo_embodied.policy.generation import Completion, generate
 from tgpo_embodied.policy.interface import PolicyRequest, Proposal
 from tgpo_embodied.policy.models import load_model
 from tgpo_embodied.policy.name_constraint import SceneNames
-from tgpo_embodied.policy.prompt import build_prompt, card_mentions
+from tgpo_embodied.policy.prompt import SCENE_FORMATS, build_prompt, card_mentions, card_scene_format
 from tgpo_embodied.policy.repeated_subgoals import drop_repeated_subgoals
 
 
@@ -45,20 +45,26 @@ class LearnedPolicy:
                    ground_names=ground_names, follow_format=follow_format, drop_repeats=drop_repeats)
         self.card = checkpoint.card
         self.mentions = card_mentions(self.card)
+        #: The scene format of its prompts: the one it was trained on (`prompt.card_scene_format`).
+        self.scene_format = card_scene_format(self.card)
         #: The checkpoint directory (None for a policy over an in-memory model or a hub id).
         self.path: Path | None = Path(checkpoint_path) if Path(str(checkpoint_path)).is_dir() else None
 
     @classmethod
     def from_model(cls, model: Any, tokenizer: Any, name: str, *, greedy: bool = True, temperature: float = 1.0,
                    top_p: float = 1.0, max_new_tokens: int = 1024, ground_names: bool = True,
-                   follow_format: bool = True, drop_repeats: bool = True, mentions: bool = False) -> LearnedPolicy:
+                   follow_format: bool = True, drop_repeats: bool = True, mentions: bool = False,
+                   scene_format: str = "tree") -> LearnedPolicy:
         """A policy over an in-memory model (e.g. evaluation during training), without a checkpoint on disk;
-        `mentions`: the model was trained with the prompt's mentions line (`prompt.card_mentions`)."""
+        `mentions`: the model was trained with the prompt's mentions line (`prompt.card_mentions`), `scene_format`
+        in that scene format (`prompt.SCENE_FORMATS`, `prompt.card_scene_format`)."""
+        if scene_format not in SCENE_FORMATS:
+            raise ValueError(f"unknown scene format {scene_format!r}; known: {', '.join(SCENE_FORMATS)}")
         policy = cls.__new__(cls)
         policy._init(model, tokenizer, name, greedy=greedy, temperature=temperature, top_p=top_p,
                      max_new_tokens=max_new_tokens, ground_names=ground_names, follow_format=follow_format,
                      drop_repeats=drop_repeats)
-        policy.card, policy.path, policy.mentions = {}, None, mentions
+        policy.card, policy.path, policy.mentions, policy.scene_format = {}, None, mentions, scene_format
         return policy
 
     def _init(self, model: Any, tokenizer: Any, name: str, *, greedy: bool, temperature: float, top_p: float,
@@ -66,17 +72,26 @@ class LearnedPolicy:
         self.model, self.tokenizer, self.name = model, tokenizer, name
         self.greedy, self.temperature, self.top_p, self.max_new_tokens = greedy, temperature, top_p, max_new_tokens
         self.ground_names, self.follow_format, self.drop_repeats = ground_names, follow_format, drop_repeats
+        #: The model reads the MiniLM language prior (`language_prior`): its prompts get the encoder's vectors.
+        self.language_prior = type(model).__name__ == "PriorQwen2ForCausalLM"
 
     def prompt(self, request: PolicyRequest) -> str:
         """The model's input for a request: instruction and scene only."""
-        return build_prompt(request.instruction, request.scene, self.tokenizer, mentions=self.mentions)
+        return build_prompt(request.instruction, request.scene, self.tokenizer, mentions=self.mentions,
+                            scene_format=self.scene_format)
 
     def complete(self, requests: Sequence[PolicyRequest], *, forced_prefixes: Sequence[str | None] | None = None,
                  num_samples: int = 1) -> list[Completion]:
         """Completions (with token ids) for several requests; sampling is seeded by the first request's seed."""
         if not requests:
             return []
-        return generate(self.model, self.tokenizer, [self.prompt(r) for r in requests],
+        prompts = [self.prompt(r) for r in requests]
+        extra: dict[str, Any] = {}
+        if self.language_prior:  # the prior's vectors are added to the prompt's token embeddings
+            from tgpo_embodied.policy.language_prior import prompt_embeddings
+
+            extra["prompt_embeds"] = prompt_embeddings(self.model, self.tokenizer, prompts)
+        return generate(self.model, self.tokenizer, prompts, **extra,
                         forced_prefixes=forced_prefixes, greedy=self.greedy, temperature=self.temperature,
                         top_p=self.top_p, max_new_tokens=self.max_new_tokens, num_samples=num_samples,
                         seed=requests[0].seed,

@@ -20,6 +20,13 @@ OVERLONG = ("drop", "truncate")
 DTYPES = ("fp32", "bf16", "fp16")
 #: `models.PRETOKENIZATIONS`' names, repeated so that reading a config does not import transformers.
 PRETOKENIZATION_NAMES = ("whole-types", "type-words")
+#: `prompt.SCENE_FORMATS`, repeated for the same reason.
+SCENE_FORMAT_NAMES = ("tree", "compact")
+#: LoRA settings (`lora:`) and their defaults: rank, scale numerator (the update is scaled by alpha / r), dropout
+#: on the adapter's input, and the linear layers adapted (SmolLM2's / Qwen2's attention and MLP projections).
+LORA_DEFAULTS: dict[str, Any] = {"r": 16, "alpha": 32, "dropout": 0.05,
+                                 "target_modules": ["q_proj", "k_proj", "v_proj", "o_proj", "gate_proj", "up_proj",
+                                                    "down_proj"]}
 
 
 class ConfigError(ValueError):
@@ -72,6 +79,15 @@ class SFTRunConfig:
     #: null: as the base checkpoint was trained (its model card; off for a new tiny model). Recorded in the
     #: trained checkpoint's card, which the learned policy reads.
     prompt_mentions: bool | None = None
+    #: The prompt's scene format (`prompt.SCENE_FORMATS`: `tree` or `compact`). null: as the base checkpoint was
+    #: trained (its model card, `prompt.card_scene_format`; `tree` for a new model, a hub id or a card without the
+    #: key). Recorded in the trained checkpoint's card, which the learned policy reads.
+    scene_format: str | None = None
+    #: Train a LoRA adapter (peft) on the frozen base instead of every weight: a mapping of `LORA_DEFAULTS`' keys
+    #: (`r`, `alpha`, `dropout`, `target_modules`; missing ones take the defaults), e.g. `{r: 16, alpha: 32}`.
+    #: The final checkpoint holds the adapter only, its card naming the base (`models.load_model` loads the base
+    #: and merges the adapter in). null: full fine-tuning.
+    lora: dict[str, Any] | None = None
     seed: int = 0
     logging_steps: int = 10
     save_steps: int = 200
@@ -153,10 +169,45 @@ class SFTRunConfig:
              f"{self.pretokenization!r}")
         need(self.expand_layers is None or (isinstance(self.expand_layers, int) and self.expand_layers >= 1),
              f"expand_layers must be a number of layers >= 1 (or null), got {self.expand_layers!r}")
+        need(self.scene_format is None or self.scene_format in SCENE_FORMAT_NAMES,
+             f"scene_format must be one of {', '.join(SCENE_FORMAT_NAMES)} (or null), got {self.scene_format!r}")
+        if self.lora is not None:
+            self._validate_lora(need)
         need(self.expand_layers is None or self.model not in MODEL_TIERS,
              f"expand_layers grows a trained checkpoint; model: {self.model} is built fresh (for tiny, set its "
              "depth with tiny: {num_hidden_layers: N})")
         return self
+
+    def _validate_lora(self, need: Any) -> None:
+        lora = self.lora
+        need(isinstance(lora, dict), f"lora must be a mapping (r, alpha, dropout, target_modules) or null, got "
+             f"{lora!r}")
+        assert isinstance(lora, dict)
+        unknown = sorted(set(lora) - set(LORA_DEFAULTS))
+        need(not unknown, f"lora: unknown key(s) {', '.join(map(str, unknown))}; known: {', '.join(LORA_DEFAULTS)}")
+        settings = self.lora_settings()
+        r, alpha, dropout, targets = (settings[k] for k in ("r", "alpha", "dropout", "target_modules"))
+        need(isinstance(r, int) and not isinstance(r, bool) and r >= 1, f"lora.r must be an integer >= 1, got {r!r}")
+        need(isinstance(alpha, int | float) and not isinstance(alpha, bool) and alpha > 0,
+             f"lora.alpha must be a number > 0, got {alpha!r}")
+        need(isinstance(dropout, int | float) and not isinstance(dropout, bool) and 0 <= dropout < 1,
+             f"lora.dropout must be in [0, 1), got {dropout!r}")
+        need(isinstance(targets, list | tuple) and len(targets) > 0 and all(isinstance(t, str) and t for t in targets),
+             f"lora.target_modules must be a non-empty list of module names, got {targets!r}")
+        need("lm_head" not in targets, "lora.target_modules: lm_head cannot be adapted (TRL's fused LM head reads "
+             "its weight directly)")
+        need(self.model != "tiny", "lora adapts a trained or pretrained base (smollm2-135m, a checkpoint directory): "
+             "a new tiny model is trained in full")
+        need(not self.language_prior, "lora and language_prior cannot be combined (the prior's projections would stay "
+             "frozen at zero)")
+        need(self.expand_layers is None, "lora and expand_layers cannot be combined (the adapter's base would be the "
+             "grown model, which is not saved)")
+
+    def lora_settings(self) -> dict[str, Any]:
+        """The LoRA settings with the defaults filled in ({} without `lora`)."""
+        if self.lora is None:
+            return {}
+        return {**LORA_DEFAULTS, **self.lora}
 
     def accumulation_for(self, world_size: int) -> int:
         """Micro-batches per step on `world_size` processes (from `global_batch` when it is set)."""
@@ -218,4 +269,5 @@ def load_config(path: str | Path, **overrides: Any) -> SFTRunConfig:
     return config_from_dict(data, where=f"config {path}")
 
 
-__all__ = ["DTYPES", "MODEL_TIERS", "OVERLONG", "ConfigError", "SFTRunConfig", "config_from_dict", "load_config"]
+__all__ = ["DTYPES", "LORA_DEFAULTS", "MODEL_TIERS", "OVERLONG", "SCENE_FORMAT_NAMES", "ConfigError", "SFTRunConfig",
+           "config_from_dict", "load_config"]

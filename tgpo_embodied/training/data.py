@@ -52,16 +52,19 @@ class EncodedSet:
                 "max_tokens": self.max_tokens}
 
 
-def example_texts(task: Task, tokenizer: Any, *, mentions: bool = False) -> tuple[str, str] | None:
+def example_texts(task: Task, tokenizer: Any, *, mentions: bool = False,
+                  scene_format: str = "tree") -> tuple[str, str] | None:
     """(prompt, completion) of a task, or None when it has no parseable reference output; `mentions`: the
-    prompt carries the line of scene nodes the instruction names (`prompt.build_prompt`)."""
+    prompt carries the line of scene nodes the instruction names, `scene_format`: the scene's format
+    (`prompt.build_prompt`)."""
     if not task.reference_output:
         return None
     try:
         completion = completion_text(task.reference_output)
     except ValueError:
         return None
-    return build_prompt(task.instruction, task.scene, tokenizer, mentions=mentions), completion
+    return (build_prompt(task.instruction, task.scene, tokenizer, mentions=mentions, scene_format=scene_format),
+            completion)
 
 
 #: One piece of a row: token ids, completion mask, and (with the language prior) each token's phrase and sentence
@@ -100,15 +103,15 @@ def drop_instruction_words(ids: list[int], phrase: list[str], sentence: list[str
 
 
 def _segments(tasks: Sequence[Task], tokenizer: Any, out: EncodedSet, max_length: int, overlong: str,
-              mentions: bool, prior: bool = False, word_dropout: float = 0.0,
-              seed: int = 0) -> dict[str, tuple[Piece, list[Piece]]]:
+              mentions: bool, prior: bool = False, word_dropout: float = 0.0, seed: int = 0,
+              scene_format: str = "tree") -> dict[str, tuple[Piece, list[Piece]]]:
     """Per distinct prompt prefix (one house): its piece and each task's piece (ids, completion mask, prior
     phrases) after it."""
     groups: dict[str, tuple[Piece, list[Piece]]] = {}
     rng = random.Random(seed)
     unknown = tokenizer.pad_token_id if tokenizer.pad_token_id is not None else tokenizer.eos_token_id
     for task in tasks:
-        texts = example_texts(task, tokenizer, mentions=mentions)
+        texts = example_texts(task, tokenizer, mentions=mentions, scene_format=scene_format)
         if texts is None:
             out.no_reference += 1
             continue
@@ -144,7 +147,7 @@ def _segments(tasks: Sequence[Task], tokenizer: Any, out: EncodedSet, max_length
 
 def encode_tasks(tasks: Sequence[Task], tokenizer: Any, *, max_length: int, overlong: str = "drop",
                  pack_tokens: int = 0, mentions: bool = False, prior: bool = False, word_dropout: float = 0.0,
-                 seed: int = 0) -> EncodedSet:
+                 seed: int = 0, scene_format: str = "tree") -> EncodedSet:
     """Rows `{"input_ids", "completion_mask", "segment_ids"}` from the tasks with a reference output.
 
     Without packing (`pack_tokens=0`) each task is its own row: prompt + completion, exactly the ids decoding
@@ -159,12 +162,12 @@ def encode_tasks(tasks: Sequence[Task], tokenizer: Any, *, max_length: int, over
     `policy.language_prior`) each row also has `prior_phrase` and `prior_sentence`: per token, the text whose
     encoder vector it gets ("" for none), which `PackedCollator` turns into the model's prior inputs, and
     `word_dropout` replaces that share of the instructions' words by an unknown token (`drop_instruction_words`,
-    drawn with `seed`).
+    drawn with `seed`). `scene_format` is the prompts' scene format (`prompt.SCENE_FORMATS`).
     """
     out = EncodedSet(tasks=len(tasks))
     limit = max(pack_tokens, 0)
     for prefix, members in _segments(tasks, tokenizer, out, max_length, overlong, mentions, prior,
-                                         word_dropout, seed).values():
+                                     word_dropout, seed, scene_format).values():
         prefix_ids = prefix[0]
         row: dict[str, Any] | None = None
         for ids, mask, phrase, sentence in members:

@@ -12,6 +12,11 @@ transformers' own. The tokenizer is passed as an object
 (`processing_class`), never re-loaded by name (which would swap in Qwen2Tokenizer for our
 tiny checkpoints). `SafeStateMixin` keeps checkpoints free of pickles.
 
+With `lora:` the base is wrapped in a peft LoRA model (`apply_lora`, seeded by the run's seed) before it is handed to
+`SFTTrainer`, which takes a `PeftModel` as it is and puts its fused LM head on the base model inside it
+(`get_base_model()`); only the adapter is trained, saved in the trainer checkpoints (resumable) and in `final/`
+(`models.save_checkpoint`: adapter + tokenizer + card naming the base, no full weights).
+
 Layout of OUT: `checkpoints/checkpoint-N/` (periodic, resumable), `final/` (the trained
 policy, `models.save_checkpoint`, with model card), `log.json` (every logged step, SR
 checks, data counts, throughput), `loss.png`, `config.json` (the resolved config).
@@ -139,6 +144,11 @@ def build_model_and_tokenizer(cfg: SFTRunConfig, tasks: list[Any], resume_from: 
             raise TrainingError(f"{cfg.model}: {err}") from None
         if model is not checkpoint.model:  # a checkpoint already that deep is trained as it is
             base = f"{cfg.model}, expanded to {cfg.expand_layers} layers"
+    if cfg.lora is not None:
+        if type(model).__name__ == "PriorQwen2ForCausalLM":
+            raise TrainingError(f"lora: {cfg.model} has the language prior, whose projections a LoRA run would not "
+                                "train or feed; train it in full")
+        return apply_lora(model, cfg), checkpoint.tokenizer, models.base_spec(cfg.model)
     if cfg.language_prior:
         from tgpo_embodied.policy.language_prior import has_prior, with_language_prior
 
@@ -150,6 +160,27 @@ def build_model_and_tokenizer(cfg: SFTRunConfig, tasks: list[Any], resume_from: 
             base = f"{base}, with the MiniLM language prior added"
     model.train()
     return model, checkpoint.tokenizer, base
+
+
+def apply_lora(model: Any, cfg: SFTRunConfig) -> Any:
+    """`model` wrapped in a peft LoRA model by `cfg.lora` (`SFTRunConfig.lora_settings`), the base frozen; the
+    adapter's initialisation is drawn with `cfg.seed` (the global RNG is left untouched), so two runs of one config
+    start from the same adapter."""
+    import torch
+    from peft import LoraConfig, get_peft_model
+
+    settings = cfg.lora_settings()
+    config = LoraConfig(r=settings["r"], lora_alpha=settings["alpha"], lora_dropout=settings["dropout"],
+                        target_modules=list(settings["target_modules"]), bias="none", task_type="CAUSAL_LM")
+    model.train()
+    try:
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(cfg.seed)
+            wrapped = get_peft_model(model, config)
+    except ValueError as err:  # e.g. a target module the model does not have
+        raise TrainingError(f"lora: {cfg.model}: {err}") from None
+    wrapped.train()
+    return wrapped
 
 
 def _tier(model: str) -> str:
@@ -187,6 +218,20 @@ def prompt_mentions(cfg: SFTRunConfig) -> bool:
     return card_mentions(_json_object(Path(cfg.model) / "tgpo_card.json"))
 
 
+def prompt_scene_format(cfg: SFTRunConfig) -> str:
+    """The run's scene format: the config's choice, else the base checkpoint's (its model card,
+    `prompt.card_scene_format`; a new model, a tier, a hub id or a card without the key: `tree`), so that a later
+    stage keeps the format its base learned."""
+    if cfg.scene_format is not None:
+        return cfg.scene_format
+    from tgpo_embodied.policy.prompt import card_scene_format
+
+    try:
+        return card_scene_format(_json_object(Path(cfg.model) / "tgpo_card.json"))
+    except ValueError as err:
+        raise TrainingError(f"{cfg.model}: {err}") from None
+
+
 def _data_seed(data_dir: Path) -> Any:
     for candidate in (data_dir / ".shards" / "config.json", data_dir / "config.json"):
         config = _json_object(candidate)
@@ -218,7 +263,7 @@ def plot_losses(losses: list[tuple[int, float]], path: Path, title: str) -> Path
 # ----------------------------------------------------------------------------------------- callbacks
 
 def _callbacks(cfg: SFTRunConfig, tokenizer: Any, stop_after: int | None, sr_checks: list[dict[str, Any]],
-               log_path: Path, mentions: bool) -> list[Any]:
+               log_path: Path, mentions: bool, scene_format: str = "tree") -> list[Any]:
     from transformers import TrainerCallback
 
     class StopAfter(TrainerCallback):
@@ -255,7 +300,7 @@ def _callbacks(cfg: SFTRunConfig, tokenizer: Any, stop_after: int | None, sr_che
             from tgpo_embodied.policy.learned import LearnedPolicy
 
             policy = LearnedPolicy.from_model(model, tokenizer, cfg.name, max_new_tokens=cfg.sr_max_new_tokens,
-                                              mentions=mentions)
+                                              mentions=mentions, scene_format=scene_format)
             t0 = time.perf_counter()
             with Verifier() as verifier:
                 records = evaluate(self.tasks, policy, verifier)
@@ -374,12 +419,13 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
                                cfg.seed)
     examples = paraphrase_tasks(examples, cfg.paraphrase_share, cfg.paraphrase_rate, cfg.seed)
     mentions = prompt_mentions(cfg)
+    scene_format = prompt_scene_format(cfg)
     from tgpo_embodied.policy.language_prior import PRIOR_ENCODER, has_prior
 
     prior = has_prior(model)
     encoded = encode_tasks(examples, tokenizer, max_length=cfg.max_length, overlong=cfg.overlong,
                            pack_tokens=cfg.pack_tokens, mentions=mentions, prior=prior,
-                           word_dropout=cfg.prior_word_dropout, seed=cfg.seed)
+                           word_dropout=cfg.prior_word_dropout, seed=cfg.seed, scene_format=scene_format)
     if not encoded.rows:
         raise TrainingError(f"no usable training examples in {len(tasks)} tasks ({encoded.stats()})")
     stats = encoded.stats()
@@ -387,7 +433,10 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
         f"{stats['overlong_dropped']} dropped and {stats['overlong_truncated']} truncated at {cfg.max_length} "
         f"tokens; mean {stats['mean_tokens']} tokens, max {stats['max_tokens']}) in {stats['rows']} rows "
         f"(mean {stats['mean_row_tokens']} tokens); model {base}, "
-        f"{models.parameter_count(model) / 1e6:.2f} M parameters; batch {cfg.batch_size} x {accumulation} x "
+        f"{models.parameter_count(model) / 1e6:.2f} M parameters "
+        f"({models.parameter_count(model, trainable=True) / 1e6:.2f} M trained"
+        f"{', LoRA ' + json.dumps(cfg.lora_settings()) if cfg.lora is not None else ''}); "
+        f"{scene_format} scenes; batch {cfg.batch_size} x {accumulation} x "
         f"{state.num_processes} processes")
     if state.is_main_process:
         (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n", encoding="utf-8")
@@ -397,7 +446,8 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
     log_path = out / LOG_FILE
 
     trainer = make_trainer(model, tokenizer, to_dataset(encoded), args,
-                           callbacks=_callbacks(cfg, tokenizer, stop_after, sr_checks, log_path, mentions))
+                           callbacks=_callbacks(cfg, tokenizer, stop_after, sr_checks, log_path, mentions,
+                                                scene_format))
     t0 = time.perf_counter()
     output = trainer.train(resume_from_checkpoint=str(resume_from) if resume_from else None)
     wall = time.perf_counter() - t0
@@ -430,7 +480,9 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
             "command": command or " ".join(sys.argv),
             "data": str(cfg.data), "data_seed": _data_seed(Path(cfg.data)), "train_seed": cfg.seed,
             "config": cfg.to_dict(), "data_stats": stats,
-            "prompt": {"mentions": mentions, **({"language_prior": PRIOR_ENCODER} if prior else {})},
+            "prompt": {"mentions": mentions, "scene_format": scene_format,
+                       **({"language_prior": PRIOR_ENCODER} if prior else {})},
+            **({"lora": cfg.lora_settings()} if cfg.lora is not None else {}),
             "training": {"steps": trainer.state.global_step, "steps_per_epoch": steps_per_epoch,
                          "epochs_done": round(trainer.state.epoch or 0.0, 3),
                          "final_loss": losses[-1][1] if losses else None,
@@ -452,6 +504,5 @@ def run_sft(cfg: SFTRunConfig, *, resume: bool = False, progress: bool = True, s
 
 
 __all__ = ["CHECKPOINTS_DIR", "FINAL_DIR", "LOG_FILE", "PLOT_FILE", "ConfigError", "SFTResult", "TrainingError",
-           "build_model_and_tokenizer", "last_checkpoint", "load_training_tasks", "make_trainer", "plot_losses",
-           "run_sft",
-           "sft_arguments"]
+           "apply_lora", "build_model_and_tokenizer", "last_checkpoint", "load_training_tasks", "make_trainer",
+           "plot_losses", "prompt_mentions", "prompt_scene_format", "run_sft", "sft_arguments"]
