@@ -143,7 +143,8 @@ def _record_in_card(policy: Any, args: argparse.Namespace, summary: dict[str, An
     path = getattr(policy, "path", None)
     if path is None:
         raise UsageError("--card needs a learned policy loaded from a checkpoint directory")
-    data = f" --data {args.data}" if args.data != "data" else ""  # which build's splits the numbers are on
+    folder = getattr(args, "data", "data")
+    data = f" --data {folder}" if folder != "data" else ""  # which build's splits the numbers are on
     command = (f"tgpo eval --policy {args.policy or 'default'} --tasks {' '.join(args.tasks)}{data} "
                f"--seeds {args.seeds}")
     flags = [flag for flag, on in (("--free-names", args.free_names), ("--free-format", args.free_format),
