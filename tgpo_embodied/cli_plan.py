@@ -3,7 +3,7 @@ decomposition trace, the grounded subgoals, each subgoal's verification and the 
 
 Policies: a checkpoint directory (the learned policy; it sees only the instruction and the scene), or
 `reference` (the oracle, which needs the task's goal specification, `--goal`). The default is the shipped
-checkpoint `checkpoints/tgpo-tiny-sft` (looked up in the working directory, then next to the package).
+checkpoint `checkpoints/tgpo-tiny-prior` (looked up in the working directory, then next to the package).
 Exit 0 when it ran (whatever the verdict), 2 on unusable input.
 """
 

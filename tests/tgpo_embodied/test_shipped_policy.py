@@ -1,4 +1,5 @@
-"""The shipped default policy checkpoints/tgpo-tiny-sft: what ships, and that it plans real tasks end to end."""
+"""The shipped default policy checkpoints/tgpo-tiny-prior (the tiny model with the MiniLM language prior): what ships,
+and that it plans real tasks end to end."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from tgpo_embodied.policy import PolicyRequest
 from tgpo_embodied.policy.choice import default_checkpoint, make_policy
 
 ROOT = Path(__file__).resolve().parents[2]
-SHIPPED = ROOT / "checkpoints" / "tgpo-tiny-sft"
+SHIPPED = ROOT / "checkpoints" / "tgpo-tiny-prior"
 SPLITS = ("test-easy", "test-complex", "test-abstract")
 
 # What the shipped checkpoint must satisfy (skipped in a checkout without it, e.g. a sparse clone).
@@ -42,6 +43,7 @@ def test_what_ships_is_small_safetensors_with_a_card_that_says_how_it_was_made_a
     card = json.loads((SHIPPED / "tgpo_card.json").read_text())
     assert card["command"].startswith("tgpo train sft") and card["data_seed"] is not None
     assert card["tier"] == "tiny" and card["stage"] == "sft"
+    assert card["prompt"]["language_prior"] and (ROOT / card["config"]["model"] / "config.json").is_file()  # its base ships
     measured = card["measured_results"]
     assert isinstance(measured, dict) and set(SPLITS) <= {s for key in measured for s in key.split()}
 
@@ -62,7 +64,7 @@ def test_tgpo_episode_runs_the_shipped_policy(tmp_path):
     out = tmp_path / "run"
     assert main(["episode", "--policy", "default", "--no-record", "--out", str(out)]) == 0
     report = json.loads((out / "report.json").read_text())
-    assert report["policy"] == "tgpo-tiny-sft" and report["oracle"] is False
+    assert report["policy"] == "tgpo-tiny-prior" and report["oracle"] is False
     assert parse_policy_output(report["policy_output"]).ok
 
 
@@ -70,6 +72,6 @@ def test_tgpo_eval_evaluates_the_shipped_policy_by_default(tmp_path):
     out = tmp_path / "eval"
     assert main(["eval", "--tasks", str(ROOT / "examples" / "coffee_task.json"), "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["policy"] == "tgpo-tiny-sft" and summary["oracle"] is False
+    assert summary["policy"] == "tgpo-tiny-prior" and summary["oracle"] is False
     record = json.loads((out / "records.jsonl").read_text().splitlines()[0])
     assert parse_policy_output(record["output"]).ok

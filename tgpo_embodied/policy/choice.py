@@ -2,7 +2,7 @@
 policy object.
 
 - `default` (and no `--policy` for `tgpo plan` and `tgpo eval`): the shipped learned checkpoint
-  `checkpoints/tgpo-tiny-sft`, a clear error where it is missing. `tgpo episode` defaults to `reference` while
+  `checkpoints/tgpo-tiny-prior` (the tiny model with the MiniLM language prior), a clear error where it is missing. `tgpo episode` defaults to `reference` while
   the shipped policy does not complete the example task (README, "The learned policy");
 - `reference`: the oracle, which reads the task's goal specification (an upper bound, not a learned policy);
 - `random`: the lower bound (`baselines.RandomPolicy`), where a command allows it;
@@ -15,7 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-DEFAULT_CHECKPOINT = Path("checkpoints") / "tgpo-tiny-sft"
+DEFAULT_CHECKPOINT = Path("checkpoints") / "tgpo-tiny-prior"
 NAMED_POLICIES = ("default", "reference", "random")
 
 
@@ -24,7 +24,7 @@ class PolicyChoiceError(ValueError):
 
 
 def default_checkpoint() -> Path | None:
-    """The shipped checkpoint: ./checkpoints/tgpo-tiny-sft, else the one in the source tree, else None."""
+    """The shipped checkpoint: ./checkpoints/tgpo-tiny-prior, else the one in the source tree, else None."""
     for root in (Path.cwd(), Path(__file__).resolve().parents[2]):
         path = root / DEFAULT_CHECKPOINT
         if (path / "config.json").is_file():
