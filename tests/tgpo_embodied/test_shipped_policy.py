@@ -43,7 +43,8 @@ def test_what_ships_is_small_safetensors_with_a_card_that_says_how_it_was_made_a
     card = json.loads((SHIPPED / "tgpo_card.json").read_text())
     assert card["command"].startswith("tgpo train sft") and card["data_seed"] is not None
     assert card["tier"] == "tiny" and card["stage"] == "sft"
-    assert card["prompt"]["language_prior"] and (ROOT / card["config"]["model"] / "config.json").is_file()  # its base ships
+    assert card["prompt"]["language_prior"]
+    assert (ROOT / card["config"]["model"] / "config.json").is_file()  # the checkpoint it was trained from ships
     measured = card["measured_results"]
     assert isinstance(measured, dict) and set(SPLITS) <= {s for key in measured for s in key.split()}
 
