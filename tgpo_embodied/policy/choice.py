@@ -3,7 +3,8 @@ policy object.
 
 - `default` (and no `--policy` for `tgpo plan` and `tgpo eval`): the shipped learned checkpoint
   `checkpoints/tgpo-tiny-prior` (the tiny model with the MiniLM language prior), a clear error where it is
-  missing. `tgpo episode` defaults to `reference` while the shipped policy does not complete the example task (README, "The learned policy");
+  missing. `tgpo episode` defaults to `reference` while the shipped policy does not complete the example task
+  (README, "The learned policy");
 - `reference`: the oracle, which reads the task's goal specification (an upper bound, not a learned policy);
 - `random`: the lower bound (`random_policy.RandomPolicy`), where a command allows it;
 - anything else: a checkpoint directory (e.g. `runs/sft-tiny/final`) or a model spec `models.load_model`
