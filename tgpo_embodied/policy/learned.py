@@ -13,6 +13,7 @@ from typing import Any
 
 from tgpo_embodied.policy.generation import Completion, generate
 from tgpo_embodied.policy.interface import PolicyRequest, Proposal
+from tgpo_embodied.policy.language_prior import has_prior
 from tgpo_embodied.policy.models import load_model
 from tgpo_embodied.policy.name_constraint import SceneNames
 from tgpo_embodied.policy.prompt import SCENE_FORMATS, build_prompt, card_mentions, card_scene_format
@@ -73,7 +74,7 @@ class LearnedPolicy:
         self.greedy, self.temperature, self.top_p, self.max_new_tokens = greedy, temperature, top_p, max_new_tokens
         self.ground_names, self.follow_format, self.drop_repeats = ground_names, follow_format, drop_repeats
         #: The model reads the MiniLM language prior (`language_prior`): its prompts get the encoder's vectors.
-        self.language_prior = type(model).__name__ == "PriorQwen2ForCausalLM"
+        self.language_prior = has_prior(model)
 
     def prompt(self, request: PolicyRequest) -> str:
         """The model's input for a request: instruction and scene only."""

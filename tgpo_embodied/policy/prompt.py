@@ -418,6 +418,15 @@ def _serialize_compact(scene: SceneGraph) -> str:
     return "\n".join(lines)
 
 
+def _head(body: str, sep: str) -> tuple[str, str]:
+    """(the name or key at the start of `body`, quoted or not, and the rest from `sep` on): the part of a `^kind:parent`
+    or `+key=value` token before its separator."""
+    if body.startswith('"'):
+        return _unquote(body)
+    head, found, rest = body.partition(sep)
+    return head, found + rest
+
+
 def _unquote(text: str) -> tuple[str, str]:
     """(a leading JSON string decoded, or the whole text; what follows it)."""
     if text.startswith('"'):
@@ -445,22 +454,12 @@ def _apply_word(token: str, states: dict[str, Any], item: dict[str, Any]) -> boo
     elif token[0] == ":":
         item["type"] = _read_name(token[1:])
     elif token[0] == "^":
-        body = token[1:]
-        if body.startswith('"'):
-            kind, rest = _unquote(body)
-        else:
-            kind, sep, rest = body.partition(":")
-            rest = sep + rest
+        kind, rest = _head(token[1:], ":")
         if not rest.startswith(":"):
             raise ValueError(f"compact scene: {token!r} is not ^<kind>:<parent>")
         item["orphan"] = (_read_name(rest[1:]), kind)
     elif token[0] in "+!-" and len(token) > 1:
-        body = token[1:]
-        if body.startswith('"'):
-            key, rest = _unquote(body)
-        else:
-            key, sep, value = body.partition("=")
-            rest = sep + value
+        key, rest = _head(token[1:], "=")
         if token[0] == "-":
             item["unset"].append(key)
         elif rest.startswith("="):
