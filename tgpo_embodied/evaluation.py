@@ -33,7 +33,8 @@ from tgpo_embodied.policy import PolicyError, PolicyRequest, SubgoalPolicy, prop
 from tgpo_embodied.task import BadTask, Task
 
 #: Column order of the paper's tables (tab:main_results, tab:learning_comparison), then our extra suites.
-CATEGORY_ORDER = ("easy", "complex", "abstract", "human", "real", "demo", "behavior", "recombined", "example")
+CATEGORY_ORDER = ("easy", "complex", "abstract", "human", "real", "real-dev", "demo", "behavior", "recombined",
+                  "example")
 #: Record fields that measure time: two runs of one evaluation (one of them resumed) differ only in these.
 TIME_FIELDS = ("policy_s", "planning_s", "time_s")
 #: Fields `to_dict` derives from the others (written for readers, recomputed when a record is read back).

@@ -23,7 +23,8 @@ from scenes.graph import SceneGraph, SceneGraphError, json_type
 from scenes.reader import load_scene
 from scenes.validate import has_controls
 
-CATEGORIES = ("easy", "complex", "abstract", "human", "real", "demo", "behavior", "recombined", "example")
+CATEGORIES = ("easy", "complex", "abstract", "human", "real", "real-dev", "demo", "behavior", "recombined",
+              "example")
 
 
 class TaskError(ValueError):

@@ -19,6 +19,10 @@ a filled container handed over, a coffee or tea is that with its maker switched 
 on, a candle by `is_light_on`. The reference oracle solves every task (R = 1, `tests/tgpo_embodied/
 test_real_scenes.py`). The set is for evaluation reporting only (`tgpo eval --tasks real`) and is never used for
 training.
+
+A separate development set of 40 tasks over the same houses, two per house (`real_scene_dev_tasks.jsonl`, category
+`real-dev`, ids `real-dev:<scene>:<k>`, `tgpo eval --tasks real-dev`), written the same way but with other objects
+and needs, is where decoding rules and checkpoints are selected, so that the 71 stay untouched for reporting.
 """
 
 from __future__ import annotations
@@ -32,19 +36,35 @@ from tgpo_embodied.task import Task, TaskError, task_from_dict
 
 #: The shipped task file (package data of `tgpo_embodied`).
 TASKS_FILE = "real_scene_tasks.jsonl"
+#: The development set beside it (category `real-dev`): for selecting decoding rules and checkpoints.
+DEV_TASKS_FILE = "real_scene_dev_tasks.jsonl"
 
 
-def real_scene_rows() -> list[dict]:
-    """The task objects of the shipped JSONL, scenes still as file names."""
-    text = resources.files("tgpo_embodied.data").joinpath(TASKS_FILE).read_text(encoding="utf-8")
+def real_scene_rows(tasks_file: str = TASKS_FILE) -> list[dict]:
+    """The task objects of a shipped JSONL (the evaluation set unless told), scenes still as file names."""
+    text = resources.files("tgpo_embodied.data").joinpath(tasks_file).read_text(encoding="utf-8")
     rows = []
     for n, line in enumerate(text.splitlines(), 1):
         if line.strip():
             try:
                 rows.append(json.loads(line))
             except json.JSONDecodeError as err:
-                raise TaskError(f"{TASKS_FILE}:{n}: not valid JSON: {err.msg}") from None
+                raise TaskError(f"{tasks_file}:{n}: not valid JSON: {err.msg}") from None
     return rows
+
+
+def real_scene_dev_rows() -> list[dict]:
+    """The task objects of the development set, scenes still as file names."""
+    return real_scene_rows(DEV_TASKS_FILE)
+
+
+def _load(tasks_file: str, demo_dir: str | Path) -> list[Task]:
+    scenes = Path(demo_dir) / "scenes"
+    if not scenes.is_dir():
+        raise TaskError(f"the real-scene tasks need the TGPO demo scenes, but {scenes} is not a folder "
+                        "(put the fixtures there or point TGPO_DEMO_DIR at the folder that holds scenes/)")
+    return [task_from_dict(row, base_dir=scenes, where=f"{tasks_file}:{n}")
+            for n, row in enumerate(real_scene_rows(tasks_file), 1)]
 
 
 def real_scene_tasks(demo_dir: str | Path = DEFAULT_DEMO_DIR) -> list[Task]:
@@ -52,12 +72,13 @@ def real_scene_tasks(demo_dir: str | Path = DEFAULT_DEMO_DIR) -> list[Task]:
 
     Callers that honour `TGPO_DEMO_DIR` pass it here (as `tgpo eval --tasks real` does), like `demo_tasks`.
     """
-    scenes = Path(demo_dir) / "scenes"
-    if not scenes.is_dir():
-        raise TaskError(f"the real-scene tasks need the TGPO demo scenes, but {scenes} is not a folder "
-                        "(put the fixtures there or point TGPO_DEMO_DIR at the folder that holds scenes/)")
-    return [task_from_dict(row, base_dir=scenes, where=f"{TASKS_FILE}:{n}")
-            for n, row in enumerate(real_scene_rows(), 1)]
+    return _load(TASKS_FILE, demo_dir)
 
 
-__all__ = ["DEFAULT_DEMO_DIR", "TASKS_FILE", "real_scene_rows", "real_scene_tasks"]
+def real_scene_dev_tasks(demo_dir: str | Path = DEFAULT_DEMO_DIR) -> list[Task]:
+    """Every task of the development set (`tgpo eval --tasks real-dev`), as `real_scene_tasks` reads its own."""
+    return _load(DEV_TASKS_FILE, demo_dir)
+
+
+__all__ = ["DEFAULT_DEMO_DIR", "DEV_TASKS_FILE", "TASKS_FILE", "real_scene_dev_rows", "real_scene_dev_tasks",
+           "real_scene_rows", "real_scene_tasks"]
