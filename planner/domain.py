@@ -105,6 +105,34 @@ def parse_domain(text: str) -> Domain:
     return Domain(name=name, text=text, type_parents=type_parents, predicates=predicates, actions=actions)
 
 
+def achievable_argument_types(domain: Domain) -> dict[str, tuple[frozenset[str], ...]]:
+    """Per predicate, per argument, the types an action can make it true for: the declared types of the
+    variables in the actions' positive effects (inside `and`, `when` and `forall` too). `(holding ?a - agent
+    ?o - physobj)` is declared over any physical object, but only `pick_*` adds it, for an `item`: a goal
+    `(holding agent_0 refrigerator_41)` can never be reached. A predicate no action adds is absent."""
+    found: dict[str, list[set[str]]] = {}
+
+    def walk(effect: SExpr, types: dict[str, str]) -> None:
+        if not isinstance(effect, list) or not effect:
+            return
+        head = effect[0]
+        if head == "and":
+            for part in effect[1:]:
+                walk(part, types)
+        elif head == "when" and len(effect) == 3:
+            walk(effect[2], types)
+        elif head == "forall" and len(effect) == 3 and isinstance(effect[1], list):
+            walk(effect[2], {**types, **dict(typed_list(effect[1]))})
+        elif head != "not" and isinstance(head, str) and head in domain.predicates:
+            slots = found.setdefault(head, [set() for _ in domain.predicates[head]])
+            for slot, arg in zip(slots, effect[1:], strict=False):
+                slot.add(types.get(arg, "object") if isinstance(arg, str) and arg.startswith("?") else "object")
+
+    for action in domain.actions.values():
+        walk(action.effect, dict(action.parameters))
+    return {p: tuple(frozenset(s) for s in slots) for p, slots in found.items()}
+
+
 @lru_cache(maxsize=1)
 def load_domain() -> Domain:
     """The shipped household domain, parsed once per process."""

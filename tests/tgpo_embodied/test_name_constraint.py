@@ -166,6 +166,22 @@ def test_an_atom_argument_has_its_parameters_pddl_type(scene, tokenizer):
     assert all(t[1:] in names.for_parameter("holding", 1).prefixes for t in run_ons)  # typed as argument 2
 
 
+def test_a_goal_atom_names_only_objects_an_action_can_make_it_true_for(scene, tokenizer):
+    """`(holding ?a ?o - physobj)` is declared over furniture and rooms too, but only items are ever picked up,
+    so a goal atom outside `(not ...)` names an item there; a negated one keeps its declared type."""
+    names = SceneNames.of_scene(scene)
+    constraint = SceneNameConstraint(tokenizer, [names])
+    declared = names.for_parameter("holding", 1).names
+    reachable = names.for_parameter("holding", 1, reachable=True).names
+    assert "kitchen_counter_4" in declared - reachable and "mug_12" in reachable and reachable < declared
+    positive = constraint.allowed_next("   Subtask goal: ['(holding agent_0 kitchen", names)
+    assert positive is None or not any("kitchen_counter_4".startswith("kitchen" + t)
+                                       for t in _texts(tokenizer, positive.only))
+    negated = constraint.allowed_next("   Subtask goal: ['(not (holding agent_0 kitchen", names)
+    assert negated is not None and any("kitchen_counter_4".startswith("kitchen" + t) and t
+                                       for t in _texts(tokenizer, negated.only))
+
+
 def test_a_predicate_head_that_runs_on_into_its_first_argument_types_it(scene):
     from tgpo_embodied.policy.format_constraint import format_step
 

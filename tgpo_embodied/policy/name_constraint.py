@@ -9,7 +9,9 @@ tokens that would write such a name:
   objects (`['sink_6']`), where the format says a name stands, the argument being written must stay
   a prefix of a scene name, and may end (a space, `)` or `'`) only once it is one; a goal atom's argument
   must moreover have its parameter's PDDL type (`(holding agent_0 mug_12)`, never `(holding mug_12 ...)`),
-  as the verifier requires;
+  as the verifier requires, and outside a `(not ...)` a type some action can make the atom true for
+  (`planner.domain.achievable_argument_types`: `(holding agent_0 refrigerator_41)` is well typed, but only
+  items are ever picked up, so no plan reaches it);
 - elsewhere (trace steps glue names to free-form verbs: `Pick_up_bowl_66_from_kitchen_cabinet_29`),
   after a word run that is a type of the scene only tokens that lead to a scene name may follow
   (its number, or the rest of a longer name: `kitchen` -> `kitchen_cabinet_29`), and inside such a
@@ -64,12 +66,15 @@ class SceneNames:
     name_types: Mapping[str, str] = field(default_factory=dict, compare=False, hash=False)
     signatures: Mapping[str, tuple[str, ...]] = field(default_factory=dict, compare=False, hash=False)
     is_subtype: Callable[[str, str], bool] | None = field(default=None, compare=False, hash=False)
-    _by_type: dict[str, SceneNames] = field(default_factory=dict, compare=False, hash=False, repr=False)
+    #: Per predicate, per argument, the types an action can make it true for (`achievable_argument_types`).
+    achievable: Mapping[str, tuple[frozenset[str], ...]] = field(default_factory=dict, compare=False, hash=False)
+    _by_type: dict[tuple[str, ...], SceneNames] = field(default_factory=dict, compare=False, hash=False,
+                                                        repr=False)
 
     @classmethod
     def of(cls, names: Iterable[str], **typing: Any) -> SceneNames:
         """Index a list of names; a name without a `_<number>` suffix has no number to constrain. `typing`:
-        `name_types`, `signatures` and `is_subtype` (see `of_scene`)."""
+        `name_types`, `signatures`, `is_subtype` and `achievable` (see `of_scene`)."""
         full = frozenset(names)
         types = frozenset(m.group(1) for n in full if (m := _NAME_RE.match(n)) and m.group(1))
         prefixes = frozenset(n[:i] for n in full for i in range(1, len(n) + 1))
@@ -78,25 +83,42 @@ class SceneNames:
     @classmethod
     def of_scene(cls, scene: SceneGraph) -> SceneNames:
         """Every node's name (rooms, furniture, objects, agents and persons), typed as the planner types them."""
-        from planner.domain import load_domain
+        from planner.domain import achievable_argument_types, load_domain
         from planner.state import object_types
 
         domain = load_domain()
         return cls.of(scene.names(), name_types=object_types(scene), signatures=domain.predicates,
-                      is_subtype=domain.is_subtype)
+                      is_subtype=domain.is_subtype, achievable=_achievable(domain, achievable_argument_types))
 
-    def for_parameter(self, predicate: str | None, index: int) -> SceneNames:
+    def for_parameter(self, predicate: str | None, index: int, *, reachable: bool = False) -> SceneNames:
         """The names that can stand as argument `index` of `predicate`: those of its parameter's type (all
-        names where the predicate, the position or the types are unknown)."""
+        names where the predicate, the position or the types are unknown); with `reachable`, only those of a
+        type an action can make the atom true for (a goal atom outside `(not ...)`)."""
         params = self.signatures.get(predicate or "")
         if self.is_subtype is None or not params or not 0 <= index < len(params):
             return self
-        wanted = params[index]
+        wanted: tuple[str, ...] = (params[index],)
+        slots = self.achievable.get(predicate or "") if reachable else None
+        if slots is not None and index < len(slots):
+            wanted = tuple(sorted(slots[index]))
         if wanted not in self._by_type:
             is_subtype = self.is_subtype
             self._by_type[wanted] = SceneNames.of(
-                n for n in self.names if (t := self.name_types.get(n)) is None or is_subtype(t, wanted))
+                n for n in self.names
+                if (t := self.name_types.get(n)) is None or any(is_subtype(t, w) for w in wanted))
         return self._by_type[wanted]
+
+
+_ACHIEVABLE: dict[int, tuple[Any, Mapping[str, tuple[frozenset[str], ...]]]] = {}
+
+
+def _achievable(domain: Any, compute: Callable[[Any], Mapping[str, tuple[frozenset[str], ...]]]
+                ) -> Mapping[str, tuple[frozenset[str], ...]]:
+    """`compute(domain)`, once per domain object (every scene of a run shares the parsed domain)."""
+    cached = _ACHIEVABLE.get(id(domain))
+    if cached is None or cached[0] is not domain:
+        cached = _ACHIEVABLE[id(domain)] = (domain, compute(domain))
+    return cached[1]
 
 
 def _type_suffixes(word: str, types: frozenset[str]) -> list[str]:
@@ -124,8 +146,10 @@ class SceneNameConstraint(LogitsProcessor):
         atom = _ATOM_ARGUMENT.search(line)
         if atom is not None and atom.group(1) != "not":
             predicate, done = atom.group(1), len(atom.group(2).split())
-            return self._argument(atom.group(3), names.for_parameter(predicate, done), (" ", ")"),
-                                  allow_close=bool(done), following=names.for_parameter(predicate, done + 1))
+            reachable = not line[:atom.start()].endswith("(not ")
+            return self._argument(atom.group(3), names.for_parameter(predicate, done, reachable=reachable),
+                                  (" ", ")"), allow_close=bool(done),
+                                  following=names.for_parameter(predicate, done + 1, reachable=reachable))
         entry = _IMPLICIT_ENTRY.search(line)
         if entry is not None:
             return self._argument(entry.group(1), names, ("'",), allow_close=False, following=names)

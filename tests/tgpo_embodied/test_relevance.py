@@ -1,0 +1,89 @@
+"""The encoder's relevance fused into the types a learned policy writes (`policy/relevance.py`)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from tgpo_embodied.policy.relevance import (
+    RelevanceTable,
+    fuse_relevance,
+    instruction_phrases,
+    scene_types,
+    type_relevance,
+)
+
+#: A toy vocabulary: token text -> id.
+TOKENS = {"Turn_on_": 0, "Open_": 1, "tv": 2, "table_lamp": 3, "table": 4, "_lamp": 5, "_97": 6, "dish": 7,
+          "washer": 8, "wall_lamp": 9}
+
+
+def table(relevance: dict[str, float], weight: float = 3.0) -> RelevanceTable:
+    return RelevanceTable(relevance, weight, TOKENS)
+
+
+def test_instruction_phrases_keep_content_words_pairs_and_the_sentence() -> None:
+    assert instruction_phrases("Turn on the TV, please.") == ["turn", "tv", "turn tv", "Turn on the TV, please."]
+    assert instruction_phrases("") == []
+
+
+def test_scene_types_are_the_names_without_numbers() -> None:
+    assert scene_types(["tv_97", "table_lamp_87", "table_lamp_88", "agent_0", "kitchen"]) == ["tv", "table_lamp",
+                                                                                              "agent"]
+
+
+def test_type_relevance_is_the_best_phrase_similarity() -> None:
+    vectors = {"tv": [1.0, 0.0], "table lamp": [0.0, 1.0], "turn": [0.6, 0.8], "tv x": [1.0, 0.0]}
+
+    def encode(texts: list[str]) -> torch.Tensor:
+        return torch.tensor([vectors.get(t, [0.0, 0.0]) for t in texts])
+
+    rel = type_relevance("tv", ["tv", "table_lamp"], encode)
+    assert rel == pytest.approx({"tv": 1.0, "table_lamp": 0.0})
+
+
+def test_candidates_after_a_glued_verb_are_the_tokens_that_start_a_type() -> None:
+    ids, values = table({"tv": 0.9, "table_lamp": 0.2}).candidates("1. Turn_on_")
+    got = dict(zip(ids, values, strict=True))
+    assert got == pytest.approx({TOKENS["tv"]: 0.9, TOKENS["table_lamp"]: 0.2, TOKENS["table"]: 0.2})
+
+
+def test_candidates_inside_a_type_continue_it() -> None:
+    ids, values = table({"table_lamp": 0.2, "tv": 0.9}).candidates("1. Turn_on_table")
+    assert dict(zip(ids, values, strict=True)) == pytest.approx({TOKENS["_lamp"]: 0.2})
+    # an argument position (after a space) starts a name from scratch
+    ids, _ = table({"dishwasher": 0.9}).candidates("['(is_open ")
+    assert ids == [TOKENS["dish"]]
+
+
+def test_fusion_moves_mass_between_types_and_keeps_the_rest() -> None:
+    scores = torch.full((len(TOKENS),), float("-inf"))
+    scores[TOKENS["tv"]], scores[TOKENS["table_lamp"]], scores[TOKENS["_97"]] = 0.0, 2.0, 1.0
+    rel = table({"tv": 1.0, "table_lamp": 0.0}, weight=3.0)
+    fused = fuse_relevance(scores, "1. Turn_on_", rel)
+    before = torch.log_softmax(scores, dim=-1)
+    # the types' total probability is unchanged, the other token's log-probability too
+    names = [TOKENS["tv"], TOKENS["table_lamp"]]
+    assert torch.logsumexp(fused[names], 0).item() == pytest.approx(torch.logsumexp(before[names], 0).item())
+    assert fused[TOKENS["_97"]].item() == pytest.approx(before[TOKENS["_97"]].item())
+    # and within the types, the encoder's weight x relevance is added: 3 nats towards the tv
+    gap_before = (before[TOKENS["table_lamp"]] - before[TOKENS["tv"]]).item()
+    gap_after = (fused[TOKENS["table_lamp"]] - fused[TOKENS["tv"]]).item()
+    assert gap_before - gap_after == pytest.approx(3.0)
+    assert int(torch.argmax(fused)) == TOKENS["tv"]
+    assert math.isinf(fused[TOKENS["wall_lamp"]].item())  # masked tokens stay masked
+
+
+def test_zero_weight_or_no_type_here_leaves_the_scores_alone() -> None:
+    scores = torch.randn(len(TOKENS))
+    assert torch.equal(fuse_relevance(scores, "1. Turn_on_", table({"tv": 1.0}, weight=0.0)), scores)
+    assert torch.equal(fuse_relevance(scores, "1. Turn_on_tv_9", table({"tv": 1.0})), scores)
+
+
+def test_after_a_step_number_the_candidates_are_the_verbs() -> None:
+    verbs = {TOKENS["Turn_on_"]: 0.2, TOKENS["Open_"]: 0.9}
+    rel = RelevanceTable({"dishwasher": 1.0}, 3.0, TOKENS, verbs=verbs)
+    assert dict(zip(*rel.candidates("### Task Decomposition ###\n1."), strict=True)) == verbs
+    assert rel.candidates("Turn_on_dish")[0] == [TOKENS["washer"]]   # inside a step: types, as without verbs

@@ -1,0 +1,203 @@
+"""Which scene objects an instruction is about, by a pretrained encoder, as a second opinion on each name chosen.
+
+Why: the tiny decoder reads a real house of 200 nodes and an instruction in words it half knows, and it often
+writes the wrong type ("Turn on the TV." -> `table_lamp_87`, "Light the fireplace." -> `wall_lamp_37`), while the
+frozen all-MiniLM-L6-v2 encoder, asked only which of the house's types is closest to the instruction's words,
+ranks a goal object's type first on most hand-written real tasks ("A second opinion on names" in
+`docs/learned-policy.md`). Each scene type gets a *relevance*: the highest cosine similarity between its words
+(`desk_lamp` -> "desk lamp") and the instruction's content words, word pairs and the whole sentence
+(`type_relevance`).
+
+While decoding, wherever the model is about to write a scene type (the tokens that spell a type from here: after
+`Turn_on_`, after an atom's `(holding agent_0 `, in the middle of `kitchen_` ...), the model's probabilities over
+those tokens are multiplied by exp(weight x relevance) and renormalised *within them*, so the total probability the
+model gives to writing a name here is unchanged (`fuse_relevance`): the rule can change which type the model
+writes, never whether it writes one, and with a bounded weight it overrides only an uncertain choice (weight 3 moves
+at most 3 nats between two types). It is a product of two experts over the name slot, the model's and the
+encoder's; instance numbers, predicates and the steps stay the model's alone. Masks (layout, scene names) are
+applied first.
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+
+#: Words that say nothing about which object is meant (articles, pronouns, politeness, glue).
+_STOP_TEXT = ("a an the me my our your some any of to in on at up down out off it its is are be i i'm im i'd id i've "
+              "you can could would will please and then for this that these those here there with from just so "
+              "very let's lets us we")
+STOP_WORDS = frozenset(_STOP_TEXT.split())
+_WORD = re.compile(r"[A-Za-z]+(?:'[A-Za-z]+)?")
+#: A scene name's type (`desk_lamp` of `desk_lamp_159`).
+_TYPE_OF = re.compile(r"^(.*?)_[0-9]+\Z")
+#: The name characters at the end of the text decoded so far (the word being written).
+_TRAILING_WORD = re.compile(r"[A-Za-z0-9_]*\Z")
+#: A trace step's number just written: its verb comes next (`2.` -> ` Pick_up_`).
+_STEP_START = re.compile(r"(?:\A|\n)[0-9]+\.\Z")
+#: A token that is a whole step verb of the output format (` Turn_on_`, ` Pick_up_`, ` Open_`).
+_VERB_TOKEN = re.compile(r" ?([A-Z][a-z]+(?:_[a-z]+)*)_")
+
+
+def instruction_phrases(instruction: str) -> list[str]:
+    """The texts an object type is compared with: the instruction's content words, consecutive pairs of them and
+    the whole instruction."""
+    words = [w.lower() for w in _WORD.findall(instruction)]
+    content = [w for w in words if w not in STOP_WORDS]
+    phrases = list(dict.fromkeys(content + [f"{a} {b}" for a, b in itertools.pairwise(content)]))
+    sentence = instruction.strip()
+    return [*phrases, sentence] if sentence else phrases
+
+
+def scene_types(names: Sequence[str]) -> list[str]:
+    """The distinct types of a scene's names (`mug_12` -> `mug`), in first-seen order; names without a number
+    have no type here."""
+    return list(dict.fromkeys(m.group(1) for n in names if (m := _TYPE_OF.match(n)) and m.group(1)))
+
+
+def type_relevance(instruction: str, types: Sequence[str], encode: Any) -> dict[str, float]:
+    """Per type, the highest cosine similarity between its words and `instruction_phrases` (`encode`: texts ->
+    L2-normalised vectors, e.g. `language_prior.shared_encoder().encode`)."""
+    phrases = instruction_phrases(instruction)
+    if not types or not phrases:
+        return {t: 0.0 for t in types}
+    type_vectors = encode([t.replace("_", " ").lower() for t in types])
+    phrase_vectors = encode(phrases)
+    best = (type_vectors @ phrase_vectors.T).max(dim=1).values
+    return {t: float(v) for t, v in zip(types, best.tolist(), strict=True)}
+
+
+@dataclass
+class RelevanceTable:
+    """One request's relevance, indexed for decoding: for each prefix of a type, the best relevance of the types
+    it begins (`prefix_best`), and the tokenizer's name-character tokens by text (`token_ids`)."""
+
+    relevance: Mapping[str, float]
+    weight: float
+    token_ids: Mapping[str, int]
+    #: Step verb tokens (id -> relevance of the verb's words), fused where a trace step's verb is chosen; empty:
+    #: the model alone chooses verbs.
+    verbs: Mapping[int, float] = field(default_factory=dict)
+    prefix_best: dict[str, float] = field(default_factory=dict)
+    _cache: dict[str, tuple[list[int], list[float]]] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        for t, r in self.relevance.items():
+            for i in range(len(t) + 1):
+                q = t[:i]
+                if r > self.prefix_best.get(q, float("-inf")):
+                    self.prefix_best[q] = r
+
+    def candidates(self, tail: str) -> tuple[list[int], list[float]]:
+        """The tokens that write (more of) a scene type after `tail`, and each one's relevance: the best of the
+        types it leads to. The word being written may glue a verb to a name (`Turn_on_` + `tv`), so every
+        underscore-separated ending of it that begins a type is a place a type may continue from (the empty
+        one only at a word start or after `_`). Right after a step's number, the step verbs instead."""
+        if self.verbs and _STEP_START.search(tail):
+            return list(self.verbs), list(self.verbs.values())
+        word = _TRAILING_WORD.search(tail).group(0)
+        starts = [word[i + 1:] for i, ch in enumerate(word) if ch == "_"]
+        if not word:
+            starts.append("")
+        starts.append(word)
+        key = "\x00".join(starts)
+        cached = self._cache.get(key)
+        if cached is not None:
+            return cached
+        best: dict[int, float] = {}
+        for start in dict.fromkeys(starts):
+            if start not in self.prefix_best:
+                continue
+            for t, r in self.relevance.items():
+                if not t.startswith(start) or len(t) == len(start):
+                    continue
+                rest = t[len(start):]
+                for j in range(1, len(rest) + 1):
+                    token = self.token_ids.get(rest[:j])
+                    if token is not None and r > best.get(token, float("-inf")):
+                        best[token] = r
+        result = (list(best), list(best.values()))
+        if len(self._cache) < 4096:
+            self._cache[key] = result
+        return result
+
+
+def fuse_relevance(scores: torch.Tensor, tail: str, table: RelevanceTable) -> torch.Tensor:
+    """`scores` (one row's logits over the vocabulary, masked tokens at -inf) with the encoder's opinion fused in
+    over the tokens that write a scene type here (see the module docstring): the log-probabilities of those
+    tokens get weight x relevance added and are renormalised to the mass the model gave them together; every
+    other token keeps its log-probability. Returns log-probabilities (same argmax rules as logits)."""
+    ids, values = table.candidates(tail)
+    if not ids or table.weight == 0.0:
+        return scores
+    logp = torch.log_softmax(scores.float(), dim=-1)
+    index = torch.tensor(ids, dtype=torch.long, device=logp.device)
+    chosen = logp[index]
+    live = torch.isfinite(chosen)
+    if int(live.sum()) < 2:
+        return scores
+    index, chosen = index[live], chosen[live]
+    bias = table.weight * torch.tensor(values, dtype=logp.dtype, device=logp.device)[live]
+    mass = torch.logsumexp(chosen, dim=0)
+    fused = chosen + bias
+    fused = fused - torch.logsumexp(fused, dim=0) + mass
+    out = logp.clone()
+    out[index] = fused
+    return out
+
+
+def name_tokens(tokenizer: Any) -> dict[str, int]:
+    """The tokenizer's tokens that are only name characters, by their decoded text (one id per text, the
+    lowest)."""
+    return {t: i for t, i in _word_tokens(tokenizer).items() if not t.startswith(" ")}
+
+
+def verb_tokens(tokenizer: Any) -> dict[int, str]:
+    """The tokenizer's tokens that are a whole step verb (` Turn_on_` -> "turn on"); the tiny tier's tokenizer has
+    one per verb of the training outputs, a general one (SmolLM2's) none, and then verbs are the model's alone."""
+    return {i: m.group(1).replace("_", " ").lower() for t, i in _word_tokens(tokenizer).items()
+            if (m := _VERB_TOKEN.fullmatch(t))}
+
+
+def _word_tokens(tokenizer: Any) -> dict[str, int]:
+    """Tokens of name characters, optionally after one leading space, by decoded text, found once per tokenizer
+    (decoding the whole vocabulary: about a second for 49k tokens)."""
+    cached = _WORD_TOKEN_CACHE.get(id(tokenizer))
+    if cached is not None and cached[0] is tokenizer:
+        return cached[1]
+    table: dict[str, int] = {}
+    for i in range(len(tokenizer)):
+        text = tokenizer.decode([i])
+        if text and re.fullmatch(r" ?[A-Za-z0-9_]+", text) and text not in table:
+            table[text] = i
+    _WORD_TOKEN_CACHE[id(tokenizer)] = (tokenizer, table)
+    return table
+
+
+_WORD_TOKEN_CACHE: dict[int, tuple[Any, dict[str, int]]] = {}
+
+
+def relevance_table(instruction: str, names: Sequence[str], tokenizer: Any, weight: float,
+                    encode: Any = None, *, verbs: bool = False) -> RelevanceTable:
+    """The table of one request (its instruction over its scene's names), with the shared MiniLM encoder unless
+    `encode` is given; `verbs=True` also fuses the relevance of the step verbs' words."""
+    if encode is None:
+        from tgpo_embodied.policy.language_prior import shared_encoder
+
+        encode = shared_encoder().encode
+    relevance = type_relevance(instruction, scene_types(names), encode)
+    verb_relevance: dict[int, float] = {}
+    if verbs:
+        by_token = verb_tokens(tokenizer)
+        words = type_relevance(instruction, sorted(set(by_token.values())), encode)
+        verb_relevance = {i: words[v] for i, v in by_token.items()}
+    return RelevanceTable(relevance, weight, name_tokens(tokenizer), verbs=verb_relevance)
+
+
+__all__ = ["STOP_WORDS", "RelevanceTable", "fuse_relevance", "instruction_phrases", "name_tokens",
+           "relevance_table", "scene_types", "type_relevance", "verb_tokens"]
