@@ -28,6 +28,7 @@ from typing import Any
 from tgpo_embodied.cli_base import (
     EXIT_OK,
     UsageError,
+    bounded_float,
     one_line,
     positive_float,
     positive_int,
@@ -38,8 +39,9 @@ from tgpo_embodied.cli_base import (
 from tgpo_embodied.policy.choice import policy_help
 
 SPLITS = ("train", "test-easy", "test-complex", "test-abstract", "test-human")
-#: Built-in task suites: BEHAVIOR-1K challenge tasks, the paper's recombined tasks, the hand-written real-scene set.
-SUITES = ("behavior", "recombined", "real", "demo")
+#: Built-in task suites: BEHAVIOR-1K challenge tasks, the paper's recombined tasks, the hand-written real-scene set
+#: and its development set.
+SUITES = ("behavior", "recombined", "real", "real-dev", "demo")
 RECORDS = "records.jsonl"
 RUN = "run.json"
 #: Files of a checkpoint left out of its fingerprint: `--card` writes the results into them, and a re-run of a
@@ -145,8 +147,8 @@ def tasks_sha256(tasks: Sequence[Any]) -> str:
 
 
 def _suite(name: str) -> list[Any]:
-    if name == "real":
-        return _real_suite()
+    if name in ("real", "real-dev"):
+        return _real_suite(name)
     if name == "demo":
         return _demo_suite()
     from tgpo_embodied.behavior import CHALLENGE_ACTIVITIES
@@ -159,15 +161,17 @@ def _suite(name: str) -> list[Any]:
     return [t for t in (named_task(f"behavior:{a}") for a in CHALLENGE_ACTIVITIES) if t.goal.conditions]
 
 
-def _real_suite() -> list[Any]:
-    """The hand-written tasks over the 20 real demo scenes (`TGPO_DEMO_DIR` points at another fixtures folder)."""
+def _real_suite(name: str = "real") -> list[Any]:
+    """The hand-written tasks over the 20 real demo scenes, the evaluation set (`real`) or the development set
+    (`real-dev`); `TGPO_DEMO_DIR` points at another fixtures folder."""
     import os
 
-    from tgpo_embodied.data.real_scenes import DEFAULT_DEMO_DIR, real_scene_tasks
+    from tgpo_embodied.data.real_scenes import DEFAULT_DEMO_DIR, real_scene_dev_tasks, real_scene_tasks
     from tgpo_embodied.task import TaskError
 
+    load = real_scene_dev_tasks if name == "real-dev" else real_scene_tasks
     try:
-        return real_scene_tasks(os.environ.get("TGPO_DEMO_DIR", DEFAULT_DEMO_DIR))
+        return load(os.environ.get("TGPO_DEMO_DIR", DEFAULT_DEMO_DIR))
     except TaskError as err:
         raise UsageError(str(err)) from None
 
@@ -225,6 +229,9 @@ def run_fingerprint(args: argparse.Namespace, sources: Sequence[TaskSource]) -> 
     if args.policy not in ("reference", "random"):   # decoding options only change a learned policy's outputs
         fingerprint["decoding"] = {"max_new_tokens": args.max_new_tokens, "free_names": args.free_names,
                                    "free_format": args.free_format, "keep_repeats": args.keep_repeats}
+        if getattr(args, "relevance_weight", 0.0):   # absent when off, so earlier runs' folders still resume
+            fingerprint["decoding"]["relevance_weight"] = args.relevance_weight
+            fingerprint["decoding"]["relevance_verbs"] = args.relevance_verbs
     return fingerprint
 
 
@@ -363,7 +370,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     with Verifier(workers=args.workers, time_limit_s=args.time_limit) as verifier:
         policy: Any = resolve_policy(args.policy, verifier, allow_random=True, max_new_tokens=args.max_new_tokens,
                                      free_names=args.free_names, free_format=args.free_format,
-                                     keep_repeats=args.keep_repeats)
+                                     keep_repeats=args.keep_repeats, relevance_weight=args.relevance_weight,
+                                     relevance_verbs=args.relevance_verbs)
         if args.card and getattr(policy, "path", None) is None:   # said now, not after the whole evaluation
             raise UsageError("--card needs a learned policy loaded from a checkpoint directory")
         start_run(out, fingerprint, args, kept, len(tasks) * len(seeds))
@@ -406,12 +414,15 @@ def write_results(out: Path, policy: Any, args: argparse.Namespace, tasks: Seque
           f"plots   {', '.join(str(p) for p in plots)}")
 
 
-def decoding_rules(free_names: bool, free_format: bool, keep_repeats: bool) -> str:
+def decoding_rules(free_names: bool, free_format: bool, keep_repeats: bool, relevance_weight: float = 0.0,
+                   relevance_verbs: bool = False) -> str:
     """How a learned policy was decoded, in words, for its model card: the numbers depend on every rule."""
     rules = ["greedy"]
     rules += [] if free_format else ["layout written"]
     rules += [] if free_names else ["object names from the scene"]
     rules += ["repeated subgoals kept"] if keep_repeats else ["repeated subgoals dropped"]
+    where = "types and step verbs" if relevance_verbs else "types"
+    rules += [f"encoder relevance fused into the {where} (weight {relevance_weight:g})"] if relevance_weight else []
     return ", ".join(rules)
 
 
@@ -429,9 +440,13 @@ def _record_in_card(policy: Any, args: argparse.Namespace, summary: dict[str, An
                f"--seeds {args.seeds}")
     flags = [flag for flag, on in (("--free-names", args.free_names), ("--free-format", args.free_format),
                                    ("--keep-repeats", args.keep_repeats)) if on]
+    weight = getattr(args, "relevance_weight", 0.0)
+    verbs = bool(weight) and getattr(args, "relevance_verbs", False)
+    flags += [f"--relevance-weight {weight:g}"] if weight else []
+    flags += ["--relevance-verbs"] if verbs else []
     entry = {
         "command": " ".join([command, *flags]) + (f" --limit {args.limit}" if args.limit else ""), "seeds": args.seeds,
-        "decoding": decoding_rules(args.free_names, args.free_format, args.keep_repeats),
+        "decoding": decoding_rules(args.free_names, args.free_format, args.keep_repeats, weight, verbs),
         "categories": {c: {"n": s.n, "sr": round(s.sr_mean, 4), "feasibility": round(s.feas_mean, 4),
                            "completion": round(s.comp_mean, 4), "time_mean_s": round(s.time_mean_s, 3),
                            "time_median_s": round(s.time_median_s, 3)}
@@ -463,11 +478,17 @@ def add_eval_parser(sub: Any) -> None:
     e.add_argument("--keep-repeats", action="store_true",
                    help="score a learned policy's output as decoded, without dropping the subgoals that repeat an "
                         "earlier one (measures what that rule adds)")
+    e.add_argument("--relevance-weight", type=bounded_float(0.0, 100.0), default=0.0, metavar="W",
+                   help="fuse the MiniLM encoder's relevance of each scene type to the instruction into the types a "
+                        "learned policy writes, with weight W (0: the model alone; see docs/learned-policy.md)")
+    e.add_argument("--relevance-verbs", action="store_true",
+                   help="with --relevance-weight, fuse the relevance of the step verbs' words too (Turn on, Open, "
+                        "Pick up ...)")
     e.add_argument("--tasks", nargs="+", required=True, metavar="FILE_OR_SPLIT",
                    help="task files (.jsonl/.json), folders of .jsonl files, split names "
                         f"({', '.join(SPLITS)}, looked up in --data) or suites (behavior, recombined, real: "
-                        "71 hand-written instructions over the 20 demo houses, demo: the paper's five published "
-                        "instructions)")
+                        "71 hand-written instructions over the 20 demo houses, real-dev: 40 more over them for "
+                        "selecting decoding rules and checkpoints, demo: the paper's five published instructions)")
     e.add_argument("--data", default="data", help="folder of the splits (default data)")
     e.add_argument("--seeds", type=positive_int, default=1, help="outputs per task, seeds 0..N-1 (default 1)")
     e.add_argument("--limit", type=positive_int, help="evaluate only the first N (usable) tasks")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 import torch
@@ -87,3 +88,40 @@ def test_after_a_step_number_the_candidates_are_the_verbs() -> None:
     rel = RelevanceTable({"dishwasher": 1.0}, 3.0, TOKENS, verbs=verbs)
     assert dict(zip(*rel.candidates("### Task Decomposition ###\n1."), strict=True)) == verbs
     assert rel.candidates("Turn_on_dish")[0] == [TOKENS["washer"]]   # inside a step: types, as without verbs
+
+
+def test_decoding_with_a_strong_opinion_writes_the_relevant_type(scene, tokenizer):
+    """An untrained model under the layout and the scene's names writes whatever types; with the encoder's
+    opinion weighted heavily every object it names in a goal atom where a mug may stand is a mug, greedy and
+    sampled, and the same call without relevance does not."""
+    from tgpo_embodied.policy.generation import generate
+    from tgpo_embodied.policy.models import build_tiny_model
+    from tgpo_embodied.policy.name_constraint import SceneNames
+    from tgpo_embodied.policy.prompt import build_prompt
+    from tgpo_embodied.policy.relevance import relevance_table
+
+    torch.manual_seed(0)
+    model = build_tiny_model(tokenizer, hidden_size=32, num_hidden_layers=2, num_attention_heads=2,
+                             num_key_value_heads=1, intermediate_size=64, max_position_embeddings=4096)
+    names = SceneNames.of_scene(scene)
+    assert "mug_12" in names.names
+
+    def encode(texts: list[str]) -> torch.Tensor:   # the type "mug" is the one like the instruction's words
+        like = {"mug", "bring", "bring mug", "bring me the mug"}
+        return torch.tensor([[1.0, 0.0] if t in like else [0.0, 1.0] for t in texts]).reshape(len(texts), 2)
+
+    table = relevance_table("bring me the mug", sorted(names.names), tokenizer, 1000.0, encode=encode)
+    assert table.relevance["mug"] == pytest.approx(1.0) and table.relevance["sink"] == pytest.approx(0.0)
+    prompt = build_prompt("bring me the mug", scene, tokenizer)
+    # decoding reaches the slot of the object held (the layout and the scene's items leave the model the choice)
+    forced = ("### Task Decomposition ###\n1. Pick_up_mug_12\n\n### Subgoal Grounding ###\n1. Pick_up_mug_12\n"
+              "   Subtask goal: ['(holding agent_0 ")
+
+    def held(**kwargs: object) -> list[str]:
+        outs = generate(model, tokenizer, [prompt], forced_prefixes=[forced], num_samples=8, seed=3,
+                        max_new_tokens=12, scene_names=[names], follow_format=True, **kwargs)
+        return [re.match(r"[a-z_]*[a-z]", out.generated_text).group(0) for out in outs]
+
+    assert set(held(greedy=False, relevance=[table])) == {"mug"}
+    assert set(held(greedy=True, relevance=[table])) == {"mug"}
+    assert set(held(greedy=False)) - {"mug"}   # the untrained model alone holds other items too

@@ -61,8 +61,11 @@ from transformers import DynamicCache, GenerationConfig, LogitsProcessorList
 from tgpo_embodied.policy.format_constraint import FormatStep, OutputConstraint, _vocabulary, allowed_mask
 from tgpo_embodied.policy.name_constraint import SceneNames
 from tgpo_embodied.policy.prompt import encode_prompt, split_prompt
+from tgpo_embodied.policy.relevance import RelevanceTable, fuse_relevance
 
 ENGINES = ("fast", "hf")
+#: Generated tokens decoded to find the word being written, for the relevance fusion (a glued trace step).
+_RELEVANCE_TAIL = 24
 
 
 @dataclass(frozen=True)
@@ -171,6 +174,7 @@ def generate(
     share_prefix: bool = True,
     forced_spans: bool = True,
     prompt_embeds: Sequence[torch.Tensor | None] | None = None,
+    relevance: Sequence[RelevanceTable | None] | None = None,
 ) -> list[Completion]:
     """Complete each prompt; returns `num_samples` completions per prompt, grouped by prompt, in order.
 
@@ -193,6 +197,8 @@ def generate(
     embeddings of that prompt's tokens (`get_input_embeddings()(ids) + delta`, fed as `inputs_embeds`); the
     forced prefix and the generated tokens get plain embeddings. A prefix cache entry is keyed by the delta on
     the prefix's tokens too.
+    `relevance`: per prompt, None or the encoder's relevance of the scene's types to its instruction
+    (`relevance.RelevanceTable`), fused into each choice of a type (`relevance.fuse_relevance`).
     """
     prompt_list = [prompts] if isinstance(prompts, str) else list(prompts)
     if forced_prefixes is None or isinstance(forced_prefixes, str):
@@ -214,8 +220,12 @@ def generate(
     deltas = [None] * len(prompt_list) if prompt_embeds is None else list(prompt_embeds)
     if len(deltas) != len(prompt_list):
         raise ValueError(f"{len(deltas)} prompt embedding deltas for {len(prompt_list)} prompts")
-    if engine == "hf" and (prefix_cache is not None or any(d is not None for d in deltas)):
-        raise ValueError("prefix_cache and prompt_embeds need engine='fast'")
+    tables = [None] * len(prompt_list) if relevance is None else list(relevance)
+    if len(tables) != len(prompt_list):
+        raise ValueError(f"{len(tables)} relevance tables for {len(prompt_list)} prompts")
+    if engine == "hf" and (prefix_cache is not None or any(d is not None for d in deltas)
+                           or any(t is not None for t in tables)):
+        raise ValueError("prefix_cache, prompt_embeds and relevance need engine='fast'")
 
     stops = stop_token_ids(tokenizer)
     pad = _pad_id(tokenizer, stops)
@@ -231,7 +241,8 @@ def generate(
                                     temperature=temperature, top_p=top_p, max_new_tokens=max_new_tokens,
                                     follow_format=follow_format, prefix_cache=prefix_cache,
                                     share_prefix=share_prefix, forced_spans=forced_spans, seed=seed).run(
-                    prompt_list, prefix_list, names_list, deltas, num_samples=num_samples, batch_size=batch_size)
+                    prompt_list, prefix_list, names_list, deltas, num_samples=num_samples, batch_size=batch_size,
+                    relevance=tables)
             return _generate_hf(model, tokenizer, prompt_list, prefix_list, names_list, stops=stops, pad=pad,
                                 device=device, greedy=greedy, temperature=temperature, top_p=top_p,
                                 max_new_tokens=max_new_tokens, num_samples=num_samples, batch_size=batch_size,
@@ -386,6 +397,7 @@ class _Row:
     unfed: int = 0
     finished: bool = False
     copies: int = 1
+    relevance: RelevanceTable | None = None
 
 
 class _FastDecoder:
@@ -470,7 +482,8 @@ class _FastDecoder:
     # ---------------------------------------------------------------- the decode
 
     def run(self, prompts: list[str], forced: list[str | None], names: list[SceneNames | None],
-            deltas: list[torch.Tensor | None], *, num_samples: int, batch_size: int) -> list[Completion]:
+            deltas: list[torch.Tensor | None], *, num_samples: int, batch_size: int,
+            relevance: list[RelevanceTable | None] | None = None) -> list[Completion]:
         encoded: list[_Prompt] = []
         for index, (prompt, prefix, delta) in enumerate(zip(prompts, forced, deltas, strict=True)):
             scene_ids, task_ids = self._split(prompt)
@@ -492,7 +505,8 @@ class _FastDecoder:
                 if not self.greedy:
                     generator = torch.Generator().manual_seed(_row_seed(self.seed, index, sample))
                 rows.append(_Row(index, prompt.scene_ids + prompt.task_ids, prompt.forced_ids, prompt.prefix,
-                                 names[index], generator, copies=count))
+                                 names[index], generator, copies=count,
+                                 relevance=None if relevance is None else relevance[index]))
         if self.max_new_tokens > 0:
             constraint = None
             if self.follow_format or any(r.names is not None for r in rows):
@@ -645,10 +659,17 @@ class _FastDecoder:
             return []
         return span
 
+    def _tail(self, row: _Row) -> str:
+        """The completion's text so far, its last tokens only (enough for the word being written)."""
+        text = self.tokenizer.decode(row.gen[-_RELEVANCE_TAIL:], skip_special_tokens=True)
+        return row.prefix + text if len(row.gen) < _RELEVANCE_TAIL else text
+
     def _choose(self, row: _Row, allowed: torch.Tensor | None) -> int:
         scores = row.logits[0].clone()
         if allowed is not None:
             scores[~allowed.to(scores.device)] = float("-inf")
+        if row.relevance is not None:
+            scores = fuse_relevance(scores, self._tail(row), row.relevance)
         if self.greedy:
             return int(torch.argmax(scores))
         scores = scores / self.temperature

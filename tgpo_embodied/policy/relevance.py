@@ -42,6 +42,8 @@ _TRAILING_WORD = re.compile(r"[A-Za-z0-9_]*\Z")
 _STEP_START = re.compile(r"(?:\A|\n)[0-9]+\.\Z")
 #: A token that is a whole step verb of the output format (` Turn_on_`, ` Pick_up_`, ` Open_`).
 _VERB_TOKEN = re.compile(r" ?([A-Z][a-z]+(?:_[a-z]+)*)_")
+#: A token that ends a word and starts its number (`mug_1`).
+_NUMBERED = re.compile(r"([A-Za-z]+(?:_[A-Za-z]+)*)_[0-9]")
 
 
 def instruction_phrases(instruction: str) -> list[str]:
@@ -83,6 +85,9 @@ class RelevanceTable:
     #: Step verb tokens (id -> relevance of the verb's words), fused where a trace step's verb is chosen; empty:
     #: the model alone chooses verbs.
     verbs: Mapping[int, float] = field(default_factory=dict)
+    #: Tokens that write a whole word and go on into a number (`mug_1`), by that word: a type written that way
+    #: is a choice of that type too.
+    numbered: Mapping[str, Sequence[int]] = field(default_factory=dict)
     prefix_best: dict[str, float] = field(default_factory=dict)
     _cache: dict[str, tuple[list[int], list[float]]] = field(default_factory=dict, repr=False)
 
@@ -117,8 +122,8 @@ class RelevanceTable:
                 if not t.startswith(start) or len(t) == len(start):
                     continue
                 rest = t[len(start):]
-                for j in range(1, len(rest) + 1):
-                    token = self.token_ids.get(rest[:j])
+                tokens = [self.token_ids.get(rest[:j]) for j in range(1, len(rest) + 1)]
+                for token in [*tokens, *self.numbered.get(rest, ())]:
                     if token is not None and r > best.get(token, float("-inf")):
                         best[token] = r
         result = (list(best), list(best.values()))
@@ -151,35 +156,45 @@ def fuse_relevance(scores: torch.Tensor, tail: str, table: RelevanceTable) -> to
     return out
 
 
-def name_tokens(tokenizer: Any) -> dict[str, int]:
-    """The tokenizer's tokens that are only name characters, by their decoded text (one id per text, the
-    lowest)."""
-    return {t: i for t, i in _word_tokens(tokenizer).items() if not t.startswith(" ")}
+@dataclass(frozen=True)
+class TokenTables:
+    """What the fusion needs of a tokenizer, found once per tokenizer by decoding its vocabulary (about a second
+    for 49k tokens)."""
+
+    #: Tokens of name characters only, by decoded text (one id per text, the lowest).
+    names: dict[str, int]
+    #: Tokens that write a word and then the start of a number (`mug_1`, `lamp_9`), by the word.
+    numbered: dict[str, list[int]]
+    #: Tokens that are a whole step verb (` Turn_on_` -> "turn on"): the tiny tier's tokenizer has one per verb of
+    #: the training outputs, a general one (SmolLM2's) none, and then verbs are the model's alone.
+    verbs: dict[int, str]
 
 
-def verb_tokens(tokenizer: Any) -> dict[int, str]:
-    """The tokenizer's tokens that are a whole step verb (` Turn_on_` -> "turn on"); the tiny tier's tokenizer has
-    one per verb of the training outputs, a general one (SmolLM2's) none, and then verbs are the model's alone."""
-    return {i: m.group(1).replace("_", " ").lower() for t, i in _word_tokens(tokenizer).items()
-            if (m := _VERB_TOKEN.fullmatch(t))}
-
-
-def _word_tokens(tokenizer: Any) -> dict[str, int]:
-    """Tokens of name characters, optionally after one leading space, by decoded text, found once per tokenizer
-    (decoding the whole vocabulary: about a second for 49k tokens)."""
-    cached = _WORD_TOKEN_CACHE.get(id(tokenizer))
+def token_tables(tokenizer: Any) -> TokenTables:
+    """The `TokenTables` of `tokenizer` (cached)."""
+    cached = _TABLES.get(id(tokenizer))
     if cached is not None and cached[0] is tokenizer:
         return cached[1]
-    table: dict[str, int] = {}
+    names: dict[str, int] = {}
+    verbs: dict[int, str] = {}
     for i in range(len(tokenizer)):
         text = tokenizer.decode([i])
-        if text and re.fullmatch(r" ?[A-Za-z0-9_]+", text) and text not in table:
-            table[text] = i
-    _WORD_TOKEN_CACHE[id(tokenizer)] = (tokenizer, table)
-    return table
+        if not text or not re.fullmatch(r" ?[A-Za-z0-9_]+", text):
+            continue
+        if text[0] != " ":
+            names.setdefault(text, i)
+        if m := _VERB_TOKEN.fullmatch(text):
+            verbs.setdefault(i, m.group(1).replace("_", " ").lower())
+    numbered: dict[str, list[int]] = {}
+    for text, i in names.items():
+        if m := _NUMBERED.match(text):
+            numbered.setdefault(m.group(1), []).append(i)
+    tables = TokenTables(names, numbered, verbs)
+    _TABLES[id(tokenizer)] = (tokenizer, tables)
+    return tables
 
 
-_WORD_TOKEN_CACHE: dict[int, tuple[Any, dict[str, int]]] = {}
+_TABLES: dict[int, tuple[Any, TokenTables]] = {}
 
 
 def relevance_table(instruction: str, names: Sequence[str], tokenizer: Any, weight: float,
@@ -191,13 +206,13 @@ def relevance_table(instruction: str, names: Sequence[str], tokenizer: Any, weig
 
         encode = shared_encoder().encode
     relevance = type_relevance(instruction, scene_types(names), encode)
+    tables = token_tables(tokenizer)
     verb_relevance: dict[int, float] = {}
-    if verbs:
-        by_token = verb_tokens(tokenizer)
-        words = type_relevance(instruction, sorted(set(by_token.values())), encode)
-        verb_relevance = {i: words[v] for i, v in by_token.items()}
-    return RelevanceTable(relevance, weight, name_tokens(tokenizer), verbs=verb_relevance)
+    if verbs and tables.verbs:
+        words = type_relevance(instruction, sorted(set(tables.verbs.values())), encode)
+        verb_relevance = {i: words[v] for i, v in tables.verbs.items()}
+    return RelevanceTable(relevance, weight, tables.names, verbs=verb_relevance, numbered=tables.numbered)
 
 
-__all__ = ["STOP_WORDS", "RelevanceTable", "fuse_relevance", "instruction_phrases", "name_tokens",
-           "relevance_table", "scene_types", "type_relevance", "verb_tokens"]
+__all__ = ["STOP_WORDS", "RelevanceTable", "TokenTables", "fuse_relevance", "instruction_phrases", "relevance_table",
+           "scene_types", "token_tables", "type_relevance"]
