@@ -201,6 +201,17 @@ class StageBar:
         self.close()
 
 
+def add_relevance_option(parser: Any) -> None:
+    """`--relevance-weight W`, the same for every command that runs a learned policy."""
+    from tgpo_embodied.policy.relevance import DEFAULT_RELEVANCE_WEIGHT
+
+    parser.add_argument(
+        "--relevance-weight", type=bounded_float(0.0, 100.0), default=DEFAULT_RELEVANCE_WEIGHT, metavar="W",
+        help="how strongly the MiniLM encoder's relevance of each scene type to the instruction steers the types a "
+             f"learned policy writes (0: the model alone; default {DEFAULT_RELEVANCE_WEIGHT:g}, chosen on the "
+             "real-scene dev set; docs/learned-policy.md)")
+
+
 def resolve_policy(spec: str | None, verifier: object, **kwargs: object) -> object:
     """`policy.choice.make_policy` for a command: a `--policy` that names no policy is a UsageError."""
     from tgpo_embodied.policy.choice import PolicyChoiceError, make_policy
@@ -211,6 +222,7 @@ def resolve_policy(spec: str | None, verifier: object, **kwargs: object) -> obje
         raise UsageError(str(err)) from None
 
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_OK", "ArgumentParser", "StageBar", "UsageError", "bounded_float",
+__all__ = ["EXIT_BAD_INPUT", "EXIT_OK", "ArgumentParser", "StageBar", "UsageError", "add_relevance_option",
+           "bounded_float",
            "load_scene_graph", "non_negative_int", "positive_float", "positive_int", "prepare_out_dir", "printable",
            "probability", "read_text", "resolve_policy", "say", "scene_path"]

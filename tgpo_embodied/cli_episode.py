@@ -22,6 +22,7 @@ from typing import Any
 from tgpo_embodied.cli_base import (
     EXIT_OK,
     UsageError,
+    add_relevance_option,
     non_negative_int,
     positive_float,
     positive_int,
@@ -228,7 +229,8 @@ def _run(args: argparse.Namespace, task: Any, out: Path) -> tuple[Any, list[str]
         with Verifier(time_limit_s=args.time_limit) as verifier, recording(rrd, args.spawn) as recorder:
             if args.policy not in ("reference", "random"):   # torch, transformers and the weights: seconds
                 bar(f"loading the policy ({args.policy})", 0, 0)
-            policy: Any = resolve_policy(args.policy, verifier, max_new_tokens=args.max_new_tokens)
+            policy: Any = resolve_policy(args.policy, verifier, max_new_tokens=args.max_new_tokens,
+                                         relevance_weight=args.relevance_weight)
             report = run_episode(task, policy, verifier=verifier, failure_prob=args.failure_prob, seed=args.seed,
                                  max_replans=args.max_replans, recorder=recorder, progress=bar)
             notes = list(getattr(recorder, "notes", []) or [])
@@ -309,6 +311,7 @@ def add_episode_parser(sub: Any) -> None:
                    help=policy_help(default="reference"))
     e.add_argument("--max-new-tokens", type=positive_int, default=768, metavar="N",
                    help="decoding budget of a learned policy, >= 1 (default 768)")
+    add_relevance_option(e)
     e.add_argument("--failure-prob", type=probability, default=0.0, metavar="P",
                    help="make each action fail with probability P in [0, 1] (seeded); the runner must recover")
     e.add_argument("--seed", type=int, default=0, help="seed of the layout and the failure injection (default 0)")

@@ -28,7 +28,7 @@ from typing import Any
 from tgpo_embodied.cli_base import (
     EXIT_OK,
     UsageError,
-    bounded_float,
+    add_relevance_option,
     one_line,
     positive_float,
     positive_int,
@@ -231,7 +231,6 @@ def run_fingerprint(args: argparse.Namespace, sources: Sequence[TaskSource]) -> 
                                    "free_format": args.free_format, "keep_repeats": args.keep_repeats}
         if getattr(args, "relevance_weight", 0.0):   # absent when off, so earlier runs' folders still resume
             fingerprint["decoding"]["relevance_weight"] = args.relevance_weight
-            fingerprint["decoding"]["relevance_verbs"] = args.relevance_verbs
     return fingerprint
 
 
@@ -370,8 +369,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     with Verifier(workers=args.workers, time_limit_s=args.time_limit) as verifier:
         policy: Any = resolve_policy(args.policy, verifier, allow_random=True, max_new_tokens=args.max_new_tokens,
                                      free_names=args.free_names, free_format=args.free_format,
-                                     keep_repeats=args.keep_repeats, relevance_weight=args.relevance_weight,
-                                     relevance_verbs=args.relevance_verbs)
+                                     keep_repeats=args.keep_repeats, relevance_weight=args.relevance_weight)
         if args.card and getattr(policy, "path", None) is None:   # said now, not after the whole evaluation
             raise UsageError("--card needs a learned policy loaded from a checkpoint directory")
         start_run(out, fingerprint, args, kept, len(tasks) * len(seeds))
@@ -414,15 +412,13 @@ def write_results(out: Path, policy: Any, args: argparse.Namespace, tasks: Seque
           f"plots   {', '.join(str(p) for p in plots)}")
 
 
-def decoding_rules(free_names: bool, free_format: bool, keep_repeats: bool, relevance_weight: float = 0.0,
-                   relevance_verbs: bool = False) -> str:
+def decoding_rules(free_names: bool, free_format: bool, keep_repeats: bool, relevance_weight: float = 0.0) -> str:
     """How a learned policy was decoded, in words, for its model card: the numbers depend on every rule."""
     rules = ["greedy"]
     rules += [] if free_format else ["layout written"]
     rules += [] if free_names else ["object names from the scene"]
     rules += ["repeated subgoals kept"] if keep_repeats else ["repeated subgoals dropped"]
-    where = "types and step verbs" if relevance_verbs else "types"
-    rules += [f"encoder relevance fused into the {where} (weight {relevance_weight:g})"] if relevance_weight else []
+    rules += [f"encoder relevance fused into the types (weight {relevance_weight:g})"] if relevance_weight else []
     return ", ".join(rules)
 
 
@@ -441,12 +437,10 @@ def _record_in_card(policy: Any, args: argparse.Namespace, summary: dict[str, An
     flags = [flag for flag, on in (("--free-names", args.free_names), ("--free-format", args.free_format),
                                    ("--keep-repeats", args.keep_repeats)) if on]
     weight = getattr(args, "relevance_weight", 0.0)
-    verbs = bool(weight) and getattr(args, "relevance_verbs", False)
-    flags += [f"--relevance-weight {weight:g}"] if weight else []
-    flags += ["--relevance-verbs"] if verbs else []
+    flags = [f"--relevance-weight {weight:g}", *flags]
     entry = {
         "command": " ".join([command, *flags]) + (f" --limit {args.limit}" if args.limit else ""), "seeds": args.seeds,
-        "decoding": decoding_rules(args.free_names, args.free_format, args.keep_repeats, weight, verbs),
+        "decoding": decoding_rules(args.free_names, args.free_format, args.keep_repeats, weight),
         "categories": {c: {"n": s.n, "sr": round(s.sr_mean, 4), "feasibility": round(s.feas_mean, 4),
                            "completion": round(s.comp_mean, 4), "time_mean_s": round(s.time_mean_s, 3),
                            "time_median_s": round(s.time_median_s, 3)}
@@ -478,12 +472,7 @@ def add_eval_parser(sub: Any) -> None:
     e.add_argument("--keep-repeats", action="store_true",
                    help="score a learned policy's output as decoded, without dropping the subgoals that repeat an "
                         "earlier one (measures what that rule adds)")
-    e.add_argument("--relevance-weight", type=bounded_float(0.0, 100.0), default=0.0, metavar="W",
-                   help="fuse the MiniLM encoder's relevance of each scene type to the instruction into the types a "
-                        "learned policy writes, with weight W (0: the model alone; see docs/learned-policy.md)")
-    e.add_argument("--relevance-verbs", action="store_true",
-                   help="with --relevance-weight, fuse the relevance of the step verbs' words too (Turn on, Open, "
-                        "Pick up ...)")
+    add_relevance_option(e)
     e.add_argument("--tasks", nargs="+", required=True, metavar="FILE_OR_SPLIT",
                    help="task files (.jsonl/.json), folders of .jsonl files, split names "
                         f"({', '.join(SPLITS)}, looked up in --data) or suites (behavior, recombined, real: "

@@ -17,6 +17,7 @@ from typing import Any
 from tgpo_embodied.cli_base import (
     EXIT_OK,
     UsageError,
+    add_relevance_option,
     load_scene_graph,
     positive_float,
     positive_int,
@@ -49,7 +50,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         except GoalSpecError as e:
             raise UsageError(f"goal {args.goal}: {e}") from None
     with Verifier(time_limit_s=args.time_limit) as verifier:
-        policy: Any = resolve_policy(args.policy, verifier, max_new_tokens=args.max_new_tokens)
+        policy: Any = resolve_policy(args.policy, verifier, max_new_tokens=args.max_new_tokens,
+                                     relevance_weight=args.relevance_weight)
         t0 = time.perf_counter()
         request = PolicyRequest(instruction=args.instruction, scene=graph, goal=goal, seed=args.seed)
         try:
@@ -95,6 +97,7 @@ def add_plan_parser(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=0, help="request seed (sampling policies; default 0)")
     p.add_argument("--max-new-tokens", type=positive_int, default=768, metavar="N",
                    help="decoding budget of a learned policy, >= 1 (default 768)")
+    add_relevance_option(p)
     p.add_argument("--time-limit", type=positive_float, default=10.0, metavar="S",
                    help="seconds per planner call, > 0 (default 10)")
     p.set_defaults(func=cmd_plan)

@@ -83,13 +83,6 @@ def test_zero_weight_or_no_type_here_leaves_the_scores_alone() -> None:
     assert torch.equal(fuse_relevance(scores, "1. Turn_on_tv_9", table({"tv": 1.0})), scores)
 
 
-def test_after_a_step_number_the_candidates_are_the_verbs() -> None:
-    verbs = {TOKENS["Turn_on_"]: 0.2, TOKENS["Open_"]: 0.9}
-    rel = RelevanceTable({"dishwasher": 1.0}, 3.0, TOKENS, verbs=verbs)
-    assert dict(zip(*rel.candidates("### Task Decomposition ###\n1."), strict=True)) == verbs
-    assert rel.candidates("Turn_on_dish")[0] == [TOKENS["washer"]]   # inside a step: types, as without verbs
-
-
 def test_decoding_with_a_strong_opinion_writes_the_relevant_type(scene, tokenizer):
     """An untrained model under the layout and the scene's names writes whatever types; with the encoder's
     opinion weighted heavily every object it names in a goal atom where a mug may stand is a mug, greedy and

@@ -41,12 +41,13 @@ def policy_help(allow_random: bool = False, *, default: str = "reference") -> st
 
 def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, max_new_tokens: int = 768,
                 free_names: bool = False, free_format: bool = False, keep_repeats: bool = False,
-                relevance_weight: float = 0.0, relevance_verbs: bool = False) -> Any:
+                relevance_weight: float | None = None) -> Any:
     """The policy `spec` names (see the module docstring); PolicyChoiceError when it names none.
     `free_names` decodes a learned policy without limiting its object names to the scene's, `free_format` without
     writing the output layout for it, `keep_repeats` answers with the decoded text, repeated subgoals and all
     (each to measure what that rule adds); `relevance_weight` fuses the encoder's relevance of the scene's types to
-    the instruction into the types a learned policy writes (`relevance`), `relevance_verbs` into its step verbs too."""
+    the instruction into the types a learned policy writes (`relevance`; None: `DEFAULT_RELEVANCE_WEIGHT`, selected
+    on the real-scene dev set)."""
     if spec == "reference":
         from tgpo_embodied.policy.reference import ReferencePolicy
 
@@ -71,11 +72,13 @@ def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, 
                                     f"{', '.join(NAMED_POLICIES[:2 + allow_random])})")
     from tgpo_embodied.policy.learned import LearnedPolicy
     from tgpo_embodied.policy.models import ModelUnavailable
+    from tgpo_embodied.policy.relevance import DEFAULT_RELEVANCE_WEIGHT
 
+    weight = DEFAULT_RELEVANCE_WEIGHT if relevance_weight is None else relevance_weight
     try:
         return LearnedPolicy(target, max_new_tokens=max_new_tokens, ground_names=not free_names,
                               follow_format=not free_format, drop_repeats=not keep_repeats,
-                              relevance_weight=relevance_weight, relevance_verbs=relevance_verbs)
+                              relevance_weight=weight)
     except (OSError, ValueError, ModelUnavailable) as err:
         raise PolicyChoiceError(f"cannot load the policy checkpoint {target}: {err}") from None
 

@@ -41,7 +41,7 @@ class LearnedPolicy:
     `drop_repeats=True` drops from its answer (`propose`) each subgoal whose goal repeats an earlier one's
     (`repeated_subgoals`: greedy decoding of a small model loops); `complete` always returns what was decoded.
     `relevance_weight > 0` fuses the MiniLM encoder's relevance of each scene type to the instruction into the
-    types it writes (`relevance`), and `relevance_verbs=True` into the step verbs too.
+    types it writes (`relevance`; the commands use `relevance.DEFAULT_RELEVANCE_WEIGHT`).
     """
 
     is_oracle = False
@@ -49,13 +49,12 @@ class LearnedPolicy:
     def __init__(self, checkpoint_path: str | Path, *, greedy: bool = True, temperature: float = 1.0,
                  top_p: float = 1.0, max_new_tokens: int = 1024, device: str | None = None,
                  name: str | None = None, ground_names: bool = True, follow_format: bool = True,
-                 drop_repeats: bool = True, relevance_weight: float = 0.0,
-                 relevance_verbs: bool = False) -> None:
+                 drop_repeats: bool = True, relevance_weight: float = 0.0) -> None:
         checkpoint = load_model(checkpoint_path, device=device)
         self._init(checkpoint.model, checkpoint.tokenizer, name or Path(str(checkpoint_path)).name, greedy=greedy,
                    temperature=temperature, top_p=top_p, max_new_tokens=max_new_tokens,
                    ground_names=ground_names, follow_format=follow_format, drop_repeats=drop_repeats,
-                   relevance_weight=relevance_weight, relevance_verbs=relevance_verbs)
+                   relevance_weight=relevance_weight)
         self.card = checkpoint.card
         self.mentions = card_mentions(self.card)
         #: The scene format of its prompts: the one it was trained on (`prompt.card_scene_format`).
@@ -67,8 +66,7 @@ class LearnedPolicy:
     def from_model(cls, model: Any, tokenizer: Any, name: str, *, greedy: bool = True, temperature: float = 1.0,
                    top_p: float = 1.0, max_new_tokens: int = 1024, ground_names: bool = True,
                    follow_format: bool = True, drop_repeats: bool = True, mentions: bool = False,
-                   scene_format: str = "tree", relevance_weight: float = 0.0,
-                   relevance_verbs: bool = False) -> LearnedPolicy:
+                   scene_format: str = "tree", relevance_weight: float = 0.0) -> LearnedPolicy:
         """A policy over an in-memory model (e.g. evaluation during training), without a checkpoint on disk;
         `mentions`: the model was trained with the prompt's mentions line (`prompt.card_mentions`), `scene_format`
         in that scene format (`prompt.SCENE_FORMATS`, `prompt.card_scene_format`)."""
@@ -77,14 +75,13 @@ class LearnedPolicy:
         policy = cls.__new__(cls)
         policy._init(model, tokenizer, name, greedy=greedy, temperature=temperature, top_p=top_p,
                      max_new_tokens=max_new_tokens, ground_names=ground_names, follow_format=follow_format,
-                     drop_repeats=drop_repeats, relevance_weight=relevance_weight,
-                     relevance_verbs=relevance_verbs)
+                     drop_repeats=drop_repeats, relevance_weight=relevance_weight)
         policy.card, policy.path, policy.mentions, policy.scene_format = {}, None, mentions, scene_format
         return policy
 
     def _init(self, model: Any, tokenizer: Any, name: str, *, greedy: bool, temperature: float, top_p: float,
               max_new_tokens: int, ground_names: bool, follow_format: bool, drop_repeats: bool,
-              relevance_weight: float, relevance_verbs: bool) -> None:
+              relevance_weight: float) -> None:
         if relevance_weight < 0:
             raise ValueError(f"relevance_weight must be >= 0, got {relevance_weight}")
         self.model, self.tokenizer, self.name = model, tokenizer, name
@@ -93,8 +90,6 @@ class LearnedPolicy:
         #: How strongly the encoder's relevance of each scene type to the instruction steers the types written
         #: (`relevance.fuse_relevance`; 0: the model alone).
         self.relevance_weight = relevance_weight
-        #: ... and into the step verbs it chooses (`relevance.verb_tokens`).
-        self.relevance_verbs = relevance_verbs
         #: The model reads the MiniLM language prior (`language_prior`): its prompts get the encoder's vectors.
         self.language_prior = has_prior(model)
         #: The scene prefixes of the last houses (see the module docstring); `hits` / `misses` count its use.
@@ -120,7 +115,7 @@ class LearnedPolicy:
             from tgpo_embodied.policy.relevance import relevance_table
 
             extra["relevance"] = [relevance_table(r.instruction, r.scene.names(), self.tokenizer,
-                                                  self.relevance_weight, verbs=self.relevance_verbs)
+                                                  self.relevance_weight)
                                   for r in requests]
         return generate(self.model, self.tokenizer, prompts, **extra,
                         forced_prefixes=forced_prefixes, greedy=self.greedy, temperature=self.temperature,

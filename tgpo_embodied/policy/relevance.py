@@ -29,6 +29,11 @@ from typing import Any
 import torch
 
 #: Words that say nothing about which object is meant (articles, pronouns, politeness, glue).
+#: The weight the commands use (`tgpo eval/plan/episode --relevance-weight`), selected on the real-scene development
+#: set (`tgpo eval --tasks real-dev`; weights 0, 3, 5, 6, 10, 20, 40 in "A second opinion on names" of
+#: docs/learned-policy.md), never on the test splits or the 71 evaluation tasks.
+DEFAULT_RELEVANCE_WEIGHT = 20.0
+
 _STOP_TEXT = ("a an the me my our your some any of to in on at up down out off it its is are be i i'm im i'd id i've "
               "you can could would will please and then for this that these those here there with from just so "
               "very let's lets us we")
@@ -38,10 +43,6 @@ _WORD = re.compile(r"[A-Za-z]+(?:'[A-Za-z]+)?")
 _TYPE_OF = re.compile(r"^(.*?)_[0-9]+\Z")
 #: The name characters at the end of the text decoded so far (the word being written).
 _TRAILING_WORD = re.compile(r"[A-Za-z0-9_]*\Z")
-#: A trace step's number just written: its verb comes next (`2.` -> ` Pick_up_`).
-_STEP_START = re.compile(r"(?:\A|\n)[0-9]+\.\Z")
-#: A token that is a whole step verb of the output format (` Turn_on_`, ` Pick_up_`, ` Open_`).
-_VERB_TOKEN = re.compile(r" ?([A-Z][a-z]+(?:_[a-z]+)*)_")
 #: A token that ends a word and starts its number (`mug_1`).
 _NUMBERED = re.compile(r"([A-Za-z]+(?:_[A-Za-z]+)*)_[0-9]")
 
@@ -82,9 +83,6 @@ class RelevanceTable:
     relevance: Mapping[str, float]
     weight: float
     token_ids: Mapping[str, int]
-    #: Step verb tokens (id -> relevance of the verb's words), fused where a trace step's verb is chosen; empty:
-    #: the model alone chooses verbs.
-    verbs: Mapping[int, float] = field(default_factory=dict)
     #: Tokens that write a whole word and go on into a number (`mug_1`), by that word: a type written that way
     #: is a choice of that type too.
     numbered: Mapping[str, Sequence[int]] = field(default_factory=dict)
@@ -102,9 +100,7 @@ class RelevanceTable:
         """The tokens that write (more of) a scene type after `tail`, and each one's relevance: the best of the
         types it leads to. The word being written may glue a verb to a name (`Turn_on_` + `tv`), so every
         underscore-separated ending of it that begins a type is a place a type may continue from (the empty
-        one only at a word start or after `_`). Right after a step's number, the step verbs instead."""
-        if self.verbs and _STEP_START.search(tail):
-            return list(self.verbs), list(self.verbs.values())
+        one only at a word start or after `_`)."""
         word = _TRAILING_WORD.search(tail).group(0)
         starts = [word[i + 1:] for i, ch in enumerate(word) if ch == "_"]
         if not word:
@@ -165,9 +161,6 @@ class TokenTables:
     names: dict[str, int]
     #: Tokens that write a word and then the start of a number (`mug_1`, `lamp_9`), by the word.
     numbered: dict[str, list[int]]
-    #: Tokens that are a whole step verb (` Turn_on_` -> "turn on"): the tiny tier's tokenizer has one per verb of
-    #: the training outputs, a general one (SmolLM2's) none, and then verbs are the model's alone.
-    verbs: dict[int, str]
 
 
 def token_tables(tokenizer: Any) -> TokenTables:
@@ -176,20 +169,15 @@ def token_tables(tokenizer: Any) -> TokenTables:
     if cached is not None and cached[0] is tokenizer:
         return cached[1]
     names: dict[str, int] = {}
-    verbs: dict[int, str] = {}
     for i in range(len(tokenizer)):
         text = tokenizer.decode([i])
-        if not text or not re.fullmatch(r" ?[A-Za-z0-9_]+", text):
-            continue
-        if text[0] != " ":
+        if text and re.fullmatch(r"[A-Za-z0-9_]+", text):
             names.setdefault(text, i)
-        if m := _VERB_TOKEN.fullmatch(text):
-            verbs.setdefault(i, m.group(1).replace("_", " ").lower())
     numbered: dict[str, list[int]] = {}
     for text, i in names.items():
         if m := _NUMBERED.match(text):
             numbered.setdefault(m.group(1), []).append(i)
-    tables = TokenTables(names, numbered, verbs)
+    tables = TokenTables(names, numbered)
     _TABLES[id(tokenizer)] = (tokenizer, tables)
     return tables
 
@@ -198,21 +186,17 @@ _TABLES: dict[int, tuple[Any, TokenTables]] = {}
 
 
 def relevance_table(instruction: str, names: Sequence[str], tokenizer: Any, weight: float,
-                    encode: Any = None, *, verbs: bool = False) -> RelevanceTable:
+                    encode: Any = None) -> RelevanceTable:
     """The table of one request (its instruction over its scene's names), with the shared MiniLM encoder unless
-    `encode` is given; `verbs=True` also fuses the relevance of the step verbs' words."""
+    `encode` is given."""
     if encode is None:
         from tgpo_embodied.policy.language_prior import shared_encoder
 
         encode = shared_encoder().encode
     relevance = type_relevance(instruction, scene_types(names), encode)
     tables = token_tables(tokenizer)
-    verb_relevance: dict[int, float] = {}
-    if verbs and tables.verbs:
-        words = type_relevance(instruction, sorted(set(tables.verbs.values())), encode)
-        verb_relevance = {i: words[v] for i, v in tables.verbs.items()}
-    return RelevanceTable(relevance, weight, tables.names, verbs=verb_relevance, numbered=tables.numbered)
+    return RelevanceTable(relevance, weight, tables.names, numbered=tables.numbered)
 
 
-__all__ = ["STOP_WORDS", "RelevanceTable", "TokenTables", "fuse_relevance", "instruction_phrases", "relevance_table",
-           "scene_types", "token_tables", "type_relevance"]
+__all__ = ["DEFAULT_RELEVANCE_WEIGHT", "STOP_WORDS", "RelevanceTable", "TokenTables", "fuse_relevance",
+           "instruction_phrases", "relevance_table", "scene_types", "token_tables", "type_relevance"]
