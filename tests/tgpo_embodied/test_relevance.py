@@ -118,3 +118,12 @@ def test_decoding_with_a_strong_opinion_writes_the_relevant_type(scene, tokenize
     assert set(held(greedy=False, relevance=[table])) == {"mug"}
     assert set(held(greedy=True, relevance=[table])) == {"mug"}
     assert set(held(greedy=False)) - {"mug"}   # the untrained model alone holds other items too
+
+
+def test_a_space_merged_into_the_next_argument_starts_a_type_inside_an_atom() -> None:
+    """SmolLM2 writes `(is_powered_on table_lamp_87)` as `... on`, ` table`, ...: inside an atom, ` table` after
+    the predicate chooses a type; in a trace step it does not."""
+    rel = RelevanceTable({"table_lamp": 0.7, "tv": 0.9}, 3.0, TOKENS, spaced={"table": 20, "tv": 21})
+    ids, values = rel.candidates("   Subtask goal: ['(is_powered_on")
+    assert dict(zip(ids, values, strict=True)) == pytest.approx({20: 0.7, 21: 0.9})
+    assert not {20, 21} & set(rel.candidates("1. Turn_on")[0])

@@ -86,6 +86,9 @@ class RelevanceTable:
     #: Tokens that write a whole word and go on into a number (`mug_1`), by that word: a type written that way
     #: is a choice of that type too.
     numbered: Mapping[str, Sequence[int]] = field(default_factory=dict)
+    #: Tokens of a space and name characters (` table`), by the text after the space: a tokenizer that merges
+    #: the space before an atom's next argument into it (SmolLM2's) chooses the type there.
+    spaced: Mapping[str, int] = field(default_factory=dict)
     prefix_best: dict[str, float] = field(default_factory=dict)
     _cache: dict[str, tuple[list[int], list[float]]] = field(default_factory=dict, repr=False)
 
@@ -100,13 +103,15 @@ class RelevanceTable:
         """The tokens that write (more of) a scene type after `tail`, and each one's relevance: the best of the
         types it leads to. The word being written may glue a verb to a name (`Turn_on_` + `tv`), so every
         underscore-separated ending of it that begins a type is a place a type may continue from (the empty
-        one only at a word start or after `_`)."""
+        one only at a word start or after `_`). Inside a goal atom, a token that starts with a space may start the
+        next argument."""
         word = _TRAILING_WORD.search(tail).group(0)
         starts = [word[i + 1:] for i, ch in enumerate(word) if ch == "_"]
         if not word:
             starts.append("")
         starts.append(word)
-        key = "\x00".join(starts)
+        next_argument = bool(word) and bool(self.spaced) and "(" in tail.rsplit("\n", 1)[-1]
+        key = "\x00".join(starts) + ("\x01" if next_argument else "")
         cached = self._cache.get(key)
         if cached is not None:
             return cached
@@ -120,6 +125,12 @@ class RelevanceTable:
                 rest = t[len(start):]
                 tokens = [self.token_ids.get(rest[:j]) for j in range(1, len(rest) + 1)]
                 for token in [*tokens, *self.numbered.get(rest, ())]:
+                    if token is not None and r > best.get(token, float("-inf")):
+                        best[token] = r
+        if next_argument:
+            for t, r in self.relevance.items():
+                for j in range(1, len(t) + 1):
+                    token = self.spaced.get(t[:j])
                     if token is not None and r > best.get(token, float("-inf")):
                         best[token] = r
         result = (list(best), list(best.values()))
@@ -161,6 +172,8 @@ class TokenTables:
     names: dict[str, int]
     #: Tokens that write a word and then the start of a number (`mug_1`, `lamp_9`), by the word.
     numbered: dict[str, list[int]]
+    #: Tokens of one space and name characters (` table`), by the text after the space.
+    spaced: dict[str, int]
 
 
 def token_tables(tokenizer: Any) -> TokenTables:
@@ -169,15 +182,19 @@ def token_tables(tokenizer: Any) -> TokenTables:
     if cached is not None and cached[0] is tokenizer:
         return cached[1]
     names: dict[str, int] = {}
+    spaced: dict[str, int] = {}
     for i in range(len(tokenizer)):
         text = tokenizer.decode([i])
-        if text and re.fullmatch(r"[A-Za-z0-9_]+", text):
-            names.setdefault(text, i)
+        if text and re.fullmatch(r" ?[A-Za-z0-9_]+", text):
+            if text[0] == " ":
+                spaced.setdefault(text[1:], i)
+            else:
+                names.setdefault(text, i)
     numbered: dict[str, list[int]] = {}
     for text, i in names.items():
         if m := _NUMBERED.match(text):
             numbered.setdefault(m.group(1), []).append(i)
-    tables = TokenTables(names, numbered)
+    tables = TokenTables(names, numbered, spaced)
     _TABLES[id(tokenizer)] = (tokenizer, tables)
     return tables
 
@@ -195,7 +212,7 @@ def relevance_table(instruction: str, names: Sequence[str], tokenizer: Any, weig
         encode = shared_encoder().encode
     relevance = type_relevance(instruction, scene_types(names), encode)
     tables = token_tables(tokenizer)
-    return RelevanceTable(relevance, weight, tables.names, numbered=tables.numbered)
+    return RelevanceTable(relevance, weight, tables.names, numbered=tables.numbered, spaced=tables.spaced)
 
 
 __all__ = ["DEFAULT_RELEVANCE_WEIGHT", "STOP_WORDS", "RelevanceTable", "TokenTables", "fuse_relevance",
