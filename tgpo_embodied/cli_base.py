@@ -203,7 +203,7 @@ class StageBar:
 
 def add_relevance_option(parser: Any) -> None:
     """`--relevance-weight W`, the same for every command that runs a learned policy."""
-    from tgpo_embodied.policy.relevance import DEFAULT_RELEVANCE_WEIGHT
+    from tgpo_embodied.policy.choice import DEFAULT_RELEVANCE_WEIGHT
 
     parser.add_argument(
         "--relevance-weight", type=bounded_float(0.0, 100.0), default=DEFAULT_RELEVANCE_WEIGHT, metavar="W",

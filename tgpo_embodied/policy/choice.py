@@ -18,6 +18,10 @@ from typing import Any
 
 DEFAULT_CHECKPOINT = Path("checkpoints") / "tgpo-tiny-prior"
 NAMED_POLICIES = ("default", "reference", "random")
+#: The encoder relevance weight of a learned policy in the commands (`tgpo eval/plan/episode --relevance-weight`,
+#: `relevance.py`), selected on the real-scene development set (`tgpo eval --tasks real-dev`; weights 0 to 40 in
+#: "A second opinion on names" of docs/learned-policy.md), never on the test splits or the 71 evaluation tasks.
+DEFAULT_RELEVANCE_WEIGHT = 20.0
 
 
 class PolicyChoiceError(ValueError):
@@ -72,7 +76,6 @@ def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, 
                                     f"{', '.join(NAMED_POLICIES[:2 + allow_random])})")
     from tgpo_embodied.policy.learned import LearnedPolicy
     from tgpo_embodied.policy.models import ModelUnavailable
-    from tgpo_embodied.policy.relevance import DEFAULT_RELEVANCE_WEIGHT
 
     weight = DEFAULT_RELEVANCE_WEIGHT if relevance_weight is None else relevance_weight
     try:
@@ -83,5 +86,5 @@ def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, 
         raise PolicyChoiceError(f"cannot load the policy checkpoint {target}: {err}") from None
 
 
-__all__ = ["DEFAULT_CHECKPOINT", "NAMED_POLICIES", "PolicyChoiceError", "default_checkpoint", "make_policy",
-           "policy_help"]
+__all__ = ["DEFAULT_CHECKPOINT", "DEFAULT_RELEVANCE_WEIGHT", "NAMED_POLICIES", "PolicyChoiceError",
+           "default_checkpoint", "make_policy", "policy_help"]

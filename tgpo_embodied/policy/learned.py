@@ -41,7 +41,7 @@ class LearnedPolicy:
     `drop_repeats=True` drops from its answer (`propose`) each subgoal whose goal repeats an earlier one's
     (`repeated_subgoals`: greedy decoding of a small model loops); `complete` always returns what was decoded.
     `relevance_weight > 0` fuses the MiniLM encoder's relevance of each scene type to the instruction into the
-    types it writes (`relevance`; the commands use `relevance.DEFAULT_RELEVANCE_WEIGHT`).
+    types it writes (`relevance`; the commands use `choice.DEFAULT_RELEVANCE_WEIGHT`).
     """
 
     is_oracle = False

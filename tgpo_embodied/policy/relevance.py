@@ -29,11 +29,6 @@ from typing import Any
 import torch
 
 #: Words that say nothing about which object is meant (articles, pronouns, politeness, glue).
-#: The weight the commands use (`tgpo eval/plan/episode --relevance-weight`), selected on the real-scene development
-#: set (`tgpo eval --tasks real-dev`; weights 0, 3, 5, 6, 10, 20, 40 in "A second opinion on names" of
-#: docs/learned-policy.md), never on the test splits or the 71 evaluation tasks.
-DEFAULT_RELEVANCE_WEIGHT = 20.0
-
 _STOP_TEXT = ("a an the me my our your some any of to in on at up down out off it its is are be i i'm im i'd id i've "
               "you can could would will please and then for this that these those here there with from just so "
               "very let's lets us we")
@@ -215,5 +210,5 @@ def relevance_table(instruction: str, names: Sequence[str], tokenizer: Any, weig
     return RelevanceTable(relevance, weight, tables.names, numbered=tables.numbered, spaced=tables.spaced)
 
 
-__all__ = ["DEFAULT_RELEVANCE_WEIGHT", "STOP_WORDS", "RelevanceTable", "TokenTables", "fuse_relevance",
+__all__ = ["STOP_WORDS", "RelevanceTable", "TokenTables", "fuse_relevance",
            "instruction_phrases", "relevance_table", "scene_types", "token_tables", "type_relevance"]
