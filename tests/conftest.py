@@ -12,6 +12,12 @@ from pathlib import Path
 
 import pytest
 
+# No test talks to the Hugging Face hub: models come from installed packages. Its telemetry thread (started by
+# trainers) once crashed a CI run in getaddrinfo on a machine without network, so it is off, before anything
+# imports huggingface_hub.
+os.environ.setdefault("HF_HUB_DISABLE_TELEMETRY", "1")
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_TGPO_DEMO = REPO_ROOT.parent / "shared" / "fixtures" / "tgpo-demo"
 
