@@ -8,7 +8,7 @@ here, so the domain file stays the single source of truth.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from importlib import resources
 from pathlib import Path
 
@@ -51,6 +51,11 @@ class Domain:
                 return ancestor == "object"
             child = self.type_parents[child]
         return False
+
+    @cached_property
+    def achievable(self) -> dict[str, tuple[frozenset[str], ...]]:
+        """`achievable_argument_types` of this domain, computed once."""
+        return achievable_argument_types(self)
 
     def ancestors(self, type_name: str) -> list[str]:
         """`type_name` and all its supertypes, nearest first, ending at `object`."""

@@ -36,7 +36,7 @@ def test_scene_types_are_the_names_without_numbers() -> None:
 
 
 def test_type_relevance_is_the_best_phrase_similarity() -> None:
-    vectors = {"tv": [1.0, 0.0], "table lamp": [0.0, 1.0], "turn": [0.6, 0.8], "tv x": [1.0, 0.0]}
+    vectors = {"tv": [1.0, 0.0], "table lamp": [0.0, 1.0]}
 
     def encode(texts: list[str]) -> torch.Tensor:
         return torch.tensor([vectors.get(t, [0.0, 0.0]) for t in texts])

@@ -10,7 +10,7 @@ tokens that would write such a name:
   a prefix of a scene name, and may end (a space, `)` or `'`) only once it is one; a goal atom's argument
   must moreover have its parameter's PDDL type (`(holding agent_0 mug_12)`, never `(holding mug_12 ...)`),
   as the verifier requires, and outside a `(not ...)` a type some action can make the atom true for
-  (`planner.domain.achievable_argument_types`: `(holding agent_0 refrigerator_41)` is well typed, but only
+  (`planner.domain.Domain.achievable`: `(holding agent_0 refrigerator_41)` is well typed, but only
   items are ever picked up, so no plan reaches it);
 - elsewhere (trace steps glue names to free-form verbs: `Pick_up_bowl_66_from_kitchen_cabinet_29`),
   after a word run that is a type of the scene only tokens that lead to a scene name may follow
@@ -83,12 +83,12 @@ class SceneNames:
     @classmethod
     def of_scene(cls, scene: SceneGraph) -> SceneNames:
         """Every node's name (rooms, furniture, objects, agents and persons), typed as the planner types them."""
-        from planner.domain import achievable_argument_types, load_domain
+        from planner.domain import load_domain
         from planner.state import object_types
 
         domain = load_domain()
         return cls.of(scene.names(), name_types=object_types(scene), signatures=domain.predicates,
-                      is_subtype=domain.is_subtype, achievable=_achievable(domain, achievable_argument_types))
+                      is_subtype=domain.is_subtype, achievable=domain.achievable)
 
     def for_parameter(self, predicate: str | None, index: int, *, reachable: bool = False) -> SceneNames:
         """The names that can stand as argument `index` of `predicate`: those of its parameter's type (all
@@ -109,18 +109,6 @@ class SceneNames:
         return self._by_type[wanted]
 
 
-_ACHIEVABLE: dict[int, tuple[Any, Mapping[str, tuple[frozenset[str], ...]]]] = {}
-
-
-def _achievable(domain: Any, compute: Callable[[Any], Mapping[str, tuple[frozenset[str], ...]]]
-                ) -> Mapping[str, tuple[frozenset[str], ...]]:
-    """`compute(domain)`, once per domain object (every scene of a run shares the parsed domain)."""
-    cached = _ACHIEVABLE.get(id(domain))
-    if cached is None or cached[0] is not domain:
-        cached = _ACHIEVABLE[id(domain)] = (domain, compute(domain))
-    return cached[1]
-
-
 def _type_suffixes(word: str, types: frozenset[str]) -> list[str]:
     """The underscore-separated suffixes of `word` that are scene types (`Pick_up_bowl` -> [`bowl`])."""
     parts = word.split("_")
@@ -137,7 +125,7 @@ class SceneNameConstraint(LogitsProcessor):
     def __init__(self, tokenizer: Any, rows: Sequence[SceneNames | None]) -> None:
         self.tokenizer = tokenizer
         self.rows = list(rows)
-        self._tables = _token_tables(tokenizer)
+        self._tables = token_tables(tokenizer)
 
     def allowed_next(self, tail: str, names: SceneNames) -> Decision | None:
         """What the next token may be after the text decoded so far, or None when nothing is constrained
@@ -235,7 +223,7 @@ class TokenTables:
 
 
 @functools.lru_cache(maxsize=8)
-def _token_tables(tokenizer: Any) -> TokenTables:
+def token_tables(tokenizer: Any) -> TokenTables:
     """The tables of `tokenizer`, found once by decoding the whole vocabulary (49k tokens: about a second)."""
     texts = [tokenizer.decode([i]) for i in range(len(tokenizer))]
     pick = lambda test: [(i, t) for i, t in enumerate(texts) if t and test(t)]  # noqa: E731
@@ -243,4 +231,4 @@ def _token_tables(tokenizer: Any) -> TokenTables:
                        name_chars=pick(_NAME_CHARS.match), enders=pick(lambda t: t[0] in " )'"))
 
 
-__all__ = ["Decision", "SceneNameConstraint", "SceneNames", "TokenTables"]
+__all__ = ["Decision", "SceneNameConstraint", "SceneNames", "TokenTables", "token_tables"]

@@ -20,6 +20,7 @@ applied first.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import re
 from collections.abc import Mapping, Sequence
@@ -40,6 +41,7 @@ _TYPE_OF = re.compile(r"^(.*?)_[0-9]+\Z")
 _TRAILING_WORD = re.compile(r"[A-Za-z0-9_]*\Z")
 #: A token that ends a word and starts its number (`mug_1`).
 _NUMBERED = re.compile(r"([A-Za-z]+(?:_[A-Za-z]+)*)_[0-9]")
+_NAME_CHARS = re.compile(r"[A-Za-z0-9_]+")
 
 
 def instruction_phrases(instruction: str) -> list[str]:
@@ -72,8 +74,8 @@ def type_relevance(instruction: str, types: Sequence[str], encode: Any) -> dict[
 
 @dataclass
 class RelevanceTable:
-    """One request's relevance, indexed for decoding: for each prefix of a type, the best relevance of the types
-    it begins (`prefix_best`), and the tokenizer's name-character tokens by text (`token_ids`)."""
+    """One request's relevance, indexed for decoding: every prefix of a type (`prefixes`), and the tokenizer's
+    name-character tokens by text (`token_ids`)."""
 
     relevance: Mapping[str, float]
     weight: float
@@ -84,15 +86,11 @@ class RelevanceTable:
     #: Tokens of a space and name characters (` table`), by the text after the space: a tokenizer that merges
     #: the space before an atom's next argument into it (SmolLM2's) chooses the type there.
     spaced: Mapping[str, int] = field(default_factory=dict)
-    prefix_best: dict[str, float] = field(default_factory=dict)
+    prefixes: set[str] = field(default_factory=set)
     _cache: dict[str, tuple[list[int], list[float]]] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
-        for t, r in self.relevance.items():
-            for i in range(len(t) + 1):
-                q = t[:i]
-                if r > self.prefix_best.get(q, float("-inf")):
-                    self.prefix_best[q] = r
+        self.prefixes = {t[:i] for t in self.relevance for i in range(len(t) + 1)}
 
     def candidates(self, tail: str) -> tuple[list[int], list[float]]:
         """The tokens that write (more of) a scene type after `tail`, and each one's relevance: the best of the
@@ -112,7 +110,7 @@ class RelevanceTable:
             return cached
         best: dict[int, float] = {}
         for start in dict.fromkeys(starts):
-            if start not in self.prefix_best:
+            if start not in self.prefixes:
                 continue
             for t, r in self.relevance.items():
                 if not t.startswith(start) or len(t) == len(start):
@@ -139,8 +137,10 @@ def fuse_relevance(scores: torch.Tensor, tail: str, table: RelevanceTable) -> to
     over the tokens that write a scene type here (see the module docstring): the log-probabilities of those
     tokens get weight x relevance added and are renormalised to the mass the model gave them together; every
     other token keeps its log-probability. Returns log-probabilities (same argmax rules as logits)."""
+    if table.weight == 0.0:
+        return scores
     ids, values = table.candidates(tail)
-    if not ids or table.weight == 0.0:
+    if not ids:
         return scores
     logp = torch.log_softmax(scores.float(), dim=-1)
     index = torch.tensor(ids, dtype=torch.long, device=logp.device)
@@ -159,9 +159,9 @@ def fuse_relevance(scores: torch.Tensor, tail: str, table: RelevanceTable) -> to
 
 
 @dataclass(frozen=True)
-class TokenTables:
-    """What the fusion needs of a tokenizer, found once per tokenizer by decoding its vocabulary (about a second
-    for 49k tokens)."""
+class NameTokens:
+    """The tokens the fusion can weigh, by text, from the name constraint's tables of the tokenizer
+    (`name_constraint.token_tables`: the vocabulary is decoded once for both)."""
 
     #: Tokens of name characters only, by decoded text (one id per text, the lowest).
     names: dict[str, int]
@@ -171,30 +171,24 @@ class TokenTables:
     spaced: dict[str, int]
 
 
-def token_tables(tokenizer: Any) -> TokenTables:
-    """The `TokenTables` of `tokenizer` (cached)."""
-    cached = _TABLES.get(id(tokenizer))
-    if cached is not None and cached[0] is tokenizer:
-        return cached[1]
+@functools.lru_cache(maxsize=8)
+def name_tokens(tokenizer: Any) -> NameTokens:
+    """The `NameTokens` of `tokenizer` (cached)."""
+    from tgpo_embodied.policy.name_constraint import token_tables
+
+    tables = token_tables(tokenizer)
     names: dict[str, int] = {}
+    for i, text in tables.name_chars:
+        names.setdefault(text, i)
     spaced: dict[str, int] = {}
-    for i in range(len(tokenizer)):
-        text = tokenizer.decode([i])
-        if text and re.fullmatch(r" ?[A-Za-z0-9_]+", text):
-            if text[0] == " ":
-                spaced.setdefault(text[1:], i)
-            else:
-                names.setdefault(text, i)
+    for i, text in tables.enders:
+        if len(text) > 1 and text[0] == " " and _NAME_CHARS.fullmatch(text[1:]):
+            spaced.setdefault(text[1:], i)
     numbered: dict[str, list[int]] = {}
     for text, i in names.items():
         if m := _NUMBERED.match(text):
             numbered.setdefault(m.group(1), []).append(i)
-    tables = TokenTables(names, numbered, spaced)
-    _TABLES[id(tokenizer)] = (tokenizer, tables)
-    return tables
-
-
-_TABLES: dict[int, tuple[Any, TokenTables]] = {}
+    return NameTokens(names, numbered, spaced)
 
 
 def relevance_table(instruction: str, names: Sequence[str], tokenizer: Any, weight: float,
@@ -206,9 +200,9 @@ def relevance_table(instruction: str, names: Sequence[str], tokenizer: Any, weig
 
         encode = shared_encoder().encode
     relevance = type_relevance(instruction, scene_types(names), encode)
-    tables = token_tables(tokenizer)
-    return RelevanceTable(relevance, weight, tables.names, numbered=tables.numbered, spaced=tables.spaced)
+    tokens = name_tokens(tokenizer)
+    return RelevanceTable(relevance, weight, tokens.names, numbered=tokens.numbered, spaced=tokens.spaced)
 
 
-__all__ = ["STOP_WORDS", "RelevanceTable", "TokenTables", "fuse_relevance",
-           "instruction_phrases", "relevance_table", "scene_types", "token_tables", "type_relevance"]
+__all__ = ["STOP_WORDS", "NameTokens", "RelevanceTable", "fuse_relevance", "instruction_phrases", "name_tokens",
+           "relevance_table", "scene_types", "type_relevance"]
