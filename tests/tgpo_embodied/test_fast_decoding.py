@@ -210,3 +210,50 @@ def test_a_zero_prompt_embedding_delta_is_no_delta_and_a_delta_keys_the_prefix_c
         generate(model, tokenizer, prompts[0], max_new_tokens=1, prompt_embeds=[torch.zeros(3, hidden)])
     with pytest.raises(ValueError, match="engine='fast'"):
         generate(model, tokenizer, prompts[0], max_new_tokens=1, engine="hf", prompt_embeds=[on_scene])
+
+
+# --------------------------------------------------------------------------- one copy of a shared prompt
+
+def test_shared_prefix_attention_equals_attention_over_each_rows_copy():
+    """Scores against one prefix copy and the rows' own (padded, masked) suffixes, one softmax over both: the
+    attention SDPA computes over every row's whole key sequence."""
+    from types import SimpleNamespace
+
+    from tgpo_embodied.policy.shared_prefix_attention import SharedPrefix, shared_prefix_attention
+
+    torch.manual_seed(0)
+    rows, heads, groups, dim, prefix_len, suffix_len, q_len = 3, 4, 2, 8, 11, 5, 2
+    prefix_k, prefix_v = torch.randn(1, groups, prefix_len, dim), torch.randn(1, groups, prefix_len, dim)
+    query = torch.randn(rows, heads, q_len, dim)
+    key, value = torch.randn(rows, groups, suffix_len, dim), torch.randn(rows, groups, suffix_len, dim)
+    pads = [0, 2, 1]                                   # left padding of each row's suffix
+    allowed = torch.ones(rows, 1, q_len, suffix_len, dtype=torch.bool)
+    for r, pad in enumerate(pads):
+        allowed[r, :, :, :pad] = False
+    allowed[:, :, 0, -1] = False                       # causal: the first new token does not see the second
+    module = SimpleNamespace(layer_idx=0)
+    got, _ = shared_prefix_attention(module, query, key, value, allowed, scaling=dim ** -0.5,
+                                     shared_prefix=SharedPrefix((prefix_k,), (prefix_v,)))
+    for r in range(rows):
+        keys = torch.cat([prefix_k[0], key[r]], dim=1).repeat_interleave(heads // groups, dim=0)
+        values = torch.cat([prefix_v[0], value[r]], dim=1).repeat_interleave(heads // groups, dim=0)
+        mask = torch.cat([torch.ones(1, q_len, prefix_len, dtype=torch.bool), allowed[r]], dim=2)
+        want = torch.nn.functional.scaled_dot_product_attention(query[r:r + 1], keys[None], values[None],
+                                                                attn_mask=mask[None])
+        assert torch.allclose(got[r], want[0].transpose(0, 1), atol=1e-5)
+
+
+def test_samples_of_one_prompt_attend_to_one_copy_of_it_and_decode_the_same(model, tokenizer, scene, prompts,
+                                                                            monkeypatch):
+    from tgpo_embodied.policy import shared_prefix_attention as spa
+
+    used = []
+    of_cache = spa.SharedPrefix.of_cache
+    monkeypatch.setattr(spa.SharedPrefix, "of_cache", staticmethod(lambda c: used.append(1) or of_cache(c)))
+    kwargs = {"greedy": False, "temperature": 1.5, "num_samples": 5, "max_new_tokens": 24,
+              "scene_names": [SceneNames.of_scene(scene)], "follow_format": True}
+    shared = generate(model, tokenizer, [prompts[1]], seed=7, **kwargs)
+    assert used, "the samples of one prompt were decoded over one copy of it"
+    copied = generate(model, tokenizer, [prompts[1]], seed=7, share_prefix=False, **kwargs)
+    assert _ids(shared) == _ids(copied) and len(set(_ids(shared))) > 1
+    assert model.config._attn_implementation == "sdpa"    # switched back after the batch

@@ -47,6 +47,7 @@ own generator, seeded by `seed`, the prompt's and the sample's index), but the e
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import hashlib
 import inspect
@@ -62,6 +63,7 @@ from tgpo_embodied.policy.format_constraint import FormatStep, OutputConstraint,
 from tgpo_embodied.policy.name_constraint import SceneNames
 from tgpo_embodied.policy.prompt import encode_prompt, split_prompt
 from tgpo_embodied.policy.relevance import RelevanceTable, fuse_relevance
+from tgpo_embodied.policy.shared_prefix_attention import SharedPrefix, supports_shared_prefix, use_shared_prefix
 
 ENGINES = ("fast", "hf")
 #: Generated tokens decoded to find the word being written, for the relevance fusion (a glued trace step).
@@ -412,6 +414,8 @@ class _FastDecoder:
         self.follow_format, self.prefix_cache, self.share_prefix, self.seed = (follow_format, prefix_cache,
                                                                                share_prefix, seed)
         self.forced_spans = forced_spans
+        #: Rows that share one prompt attend to one copy of its cache (`shared_prefix_attention`).
+        self.shared_kv = share_prefix
         self._spans: dict[tuple[str, str, tuple[str, ...]], list[int]] = {}  # rows of a group meet the same texts
         params = inspect.signature(model.forward).parameters
         self.cache_kw = "cache" if "cache" in params else "past_key_values"
@@ -422,10 +426,13 @@ class _FastDecoder:
     # ---------------------------------------------------------------- forward passes
 
     def _forward(self, ids: torch.Tensor, cache: Any, delta: torch.Tensor | None = None,
-                 attention_mask: torch.Tensor | None = None, position_ids: torch.Tensor | None = None
-                 ) -> tuple[torch.Tensor, Any]:
-        """Run `ids` [rows, n] after `cache`; the logits of the last position [rows, vocab] and the cache."""
+                 attention_mask: torch.Tensor | None = None, position_ids: torch.Tensor | None = None,
+                 shared_prefix: SharedPrefix | None = None) -> tuple[torch.Tensor, Any]:
+        """Run `ids` [rows, n] after `cache` (and `shared_prefix`, where the rows share one); the logits of the last
+        position [rows, vocab] and the cache."""
         kwargs: dict[str, Any] = {self.cache_kw: cache, "use_cache": True, "logits_to_keep": 1}
+        if shared_prefix is not None:
+            kwargs["shared_prefix"] = shared_prefix
         if attention_mask is not None:
             kwargs["attention_mask"] = attention_mask.to(self.device)
             kwargs["position_ids"] = position_ids.to(self.device)
@@ -516,18 +523,32 @@ class _FastDecoder:
                 if self.follow_format:
                     self._vocab = _vocabulary(self.tokenizer)
             scenes = PrefixCache(max_entries=4)  # this call's scene caches
-            for start in range(0, len(rows), batch_size):
-                batch = rows[start:start + batch_size]
+            for start, stop in self._batches(rows, batch_size):
+                batch = rows[start:stop]
                 done: dict[Any, Any] = {}  # the batch's prompts, each run once
                 for row in batch:
                     row.logits, row.cache = self._run_prompt(encoded[row.prompt], scenes, done)
                 del done
-                self._decode(batch, list(range(start, start + len(batch))), constraint)
+                self._decode(batch, list(range(start, stop)), constraint)
         out = []
         for row in rows:
             completion = _completion(self.tokenizer, row.prompt_ids, row.forced_ids, row.prefix, row.gen,
                                      row.finished)
             out.extend([completion] * row.copies)
+        return out
+
+    def _batches(self, rows: list[_Row], batch_size: int) -> list[tuple[int, int]]:
+        """Row ranges decoded together, `batch_size` rows at most. Several samples of a prompt are kept in batches
+        of their own, so that they attend to one copy of it (`shared_prefix_attention`); otherwise rows in order."""
+        if not self.shared_kv or self.greedy or len({r.prompt for r in rows}) == len(rows):
+            return [(start, min(start + batch_size, len(rows))) for start in range(0, len(rows), batch_size)]
+        out, start = [], 0
+        while start < len(rows):
+            stop = start
+            while stop < len(rows) and stop - start < batch_size and rows[stop].prompt == rows[start].prompt:
+                stop += 1
+            out.append((start, stop))
+            start = stop
         return out
 
     def _split(self, prompt: str) -> tuple[list[int], list[int]]:
@@ -571,18 +592,31 @@ class _FastDecoder:
                 self._decode([row], [index], constraint)
             return
         lengths = [r.cache.get_seq_length() for r, _ in active]
-        width = max(lengths)
         caches = [r.cache for r, _ in active]
-        cache = _fork(caches[0])
-        for layer_index, layer in enumerate(cache.layers):
-            keys = [c.layers[layer_index].keys for c in caches]
-            values = [c.layers[layer_index].values for c in caches]
-            layer.keys = _left_pad(keys, width)
-            layer.values = _left_pad(values, width)
-        real = torch.zeros((len(active), width), dtype=torch.bool)
-        for i, n in enumerate(lengths):
-            real[i, width - n:] = True
+        prefix = None
+        if self.shared_kv and all(c is caches[0] for c in caches) and supports_shared_prefix(self.model):
+            # samples of one prompt: its cache stays one copy, the batch's cache holds what the rows write
+            prefix = SharedPrefix.of_cache(caches[0])
+            cache = self._new_cache()
+            real = torch.zeros((len(active), 0), dtype=torch.bool)
+        else:
+            width = max(lengths)
+            cache = _fork(caches[0])
+            for layer_index, layer in enumerate(cache.layers):
+                keys = [c.layers[layer_index].keys for c in caches]
+                values = [c.layers[layer_index].values for c in caches]
+                layer.keys = _left_pad(keys, width)
+                layer.values = _left_pad(values, width)
+            real = torch.zeros((len(active), width), dtype=torch.bool)
+            for i, n in enumerate(lengths):
+                real[i, width - n:] = True
         positions = torch.tensor(lengths, dtype=torch.long)
+        with use_shared_prefix(self.model) if prefix is not None else contextlib.nullcontext():
+            self._decode_steps(active, constraint, cache, real, positions, prefix)
+
+    def _decode_steps(self, active: list[tuple[_Row, int]], constraint: OutputConstraint | None, cache: Any,
+                      real: torch.Tensor, positions: torch.Tensor, prefix: SharedPrefix | None) -> None:
+        """The steps of `_decode_batched`: every row feeds its pending tokens, the finished rows leave."""
         while active:
             steps = max(r.unfed for r, _ in active)
             ids = torch.full((len(active), steps), self.pad, dtype=torch.long)
@@ -595,7 +629,8 @@ class _FastDecoder:
                 pos[i, :steps - row.unfed] = positions[i]
                 positions[i] += row.unfed
             real = torch.cat([real, new_real], dim=1)
-            logits, cache = self._forward(ids, cache, attention_mask=real.long(), position_ids=pos)
+            logits, cache = self._forward(ids, cache, attention_mask=real.long(), position_ids=pos,
+                                          shared_prefix=prefix)
             keep = []
             for i, (row, index) in enumerate(active):
                 row.logits, row.unfed = logits[i:i + 1], 0
