@@ -2,8 +2,10 @@
 the same run.
 
 For each task (default the Complex test split of a built data folder; `--split real` the 71 hand-written
-tasks over the 20 demo houses): the policy writes its output (the learned policy decodes greedily, seeing
-only the instruction and the scene), then the verifier solves every subgoal with Fast Downward. Reports
+tasks over the 20 demo houses): the policy writes its output (the learned policy as the commands run it: its
+greedy answer and `--samples` sampled ones, the planner's feasibility check of each and its choice among them,
+seeing only the instruction and the scene; with samples, also its greedy answer alone, in the same run), then
+the verifier solves every subgoal with Fast Downward. Reports
 median and 90th percentile of policy, solving and total seconds, the SR of the outputs, and the ratio of the
 learned policy's median total to the oracle's (whose policy time is its own goal-driven search). A robot lives
 in one house and the learned policy keeps a house's scene prefix, so the first instruction in a house and the
@@ -14,7 +16,8 @@ at its first unsolvable subgoal, so while fewer than half the outputs are feasib
 the median over the feasible ones.
 
     python benchmarks/planning_time.py --data data [--split test_complex.jsonl|real] [--limit 50]
-                                       [--policy default] [--json benchmarks/results/planning-time.json]
+                                       [--policy default] [--samples 8]
+                                       [--json benchmarks/results/planning-time.json]
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ from tqdm import tqdm
 
 from planner.verifier import Verifier
 from tgpo_embodied.policy import PolicyRequest
-from tgpo_embodied.policy.choice import make_policy
+from tgpo_embodied.policy.choice import DEFAULT_SAMPLES, make_policy
 from tgpo_embodied.task import write_json_atomic
 
 REPO = Path(__file__).resolve().parents[1]
@@ -131,14 +134,23 @@ def main() -> None:
     parser.add_argument("--limit", type=int, default=50, help="first N tasks of the split")
     parser.add_argument("--policy", default="default", help="learned policy: default (shipped) or a checkpoint")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    parser.add_argument("--samples", type=int, default=DEFAULT_SAMPLES,
+                        help=f"sampled answers beside the greedy one (default {DEFAULT_SAMPLES}, as the commands)")
     parser.add_argument("--json", default=str(REPO / "benchmarks" / "results" / "planning-time.json"))
     args = parser.parse_args()
     tasks = _tasks(args)
-    with Verifier() as verifier:  # a fresh verifier each: no subgoal solved by one is a cache hit for the other
-        learned = measure(make_policy(args.policy, verifier), tasks, verifier)
+    with Verifier() as verifier:  # a fresh verifier each: no subgoal solved by one is a cache hit for another
+        learned = measure(make_policy(args.policy, verifier, samples=args.samples), tasks, verifier)
+    learned["policy"] += f" (greedy + {args.samples} samples)" if args.samples else " (greedy)"
+    rows = [learned]
+    if args.samples:
+        with Verifier() as verifier:
+            greedy = measure(make_policy(args.policy, verifier, samples=0), tasks, verifier)
+        greedy["policy"] += " (greedy alone)"
+        rows.append(greedy)
     with Verifier() as verifier:
         oracle = measure(make_policy("reference", verifier), tasks, verifier)
-    rows = [learned, oracle]
+    rows.append(oracle)
     print(f"\n{args.split}, first {len(tasks)} tasks, {args.threads} torch threads\n")
     print("| policy | median policy s | median solve s | median total s | p90 total s | median total s, "
           "feasible outputs | first in a house | later in a house | SR | feasible |")
@@ -152,6 +164,9 @@ def main() -> None:
     ratio = learned["median_total_s"] / oracle["median_total_s"] if oracle["median_total_s"] else float("nan")
     verdict = _verdict(learned, args.split == "real")
     print(f"\n{learned['houses']} houses; learned / oracle median total: {ratio:.2f}x; target: {verdict}")
+    if args.samples:
+        print(f"with {args.samples} samples / greedy alone, median total: "
+              f"{learned['median_total_s'] / max(rows[1]['median_total_s'], 1e-9):.2f}x")
     write_json_atomic(Path(args.json), {"split": args.split, "threads": args.threads, "rows": rows,
                                         "ratio_learned_to_oracle": ratio})
     print(f"written {args.json}")

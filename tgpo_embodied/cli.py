@@ -34,8 +34,10 @@ from tgpo_embodied.cli_base import (
 from tgpo_embodied.cli_data import add_data_parser
 from tgpo_embodied.cli_episode import add_episode_parser
 from tgpo_embodied.cli_eval import add_eval_parser
+from tgpo_embodied.cli_llm import add_llm_parser
 from tgpo_embodied.cli_plan import add_plan_parser
 from tgpo_embodied.cli_train import add_train_parser
+from tgpo_embodied.llm.client import LLMError
 
 if TYPE_CHECKING:
     from planner.verifier import VerificationResult
@@ -307,6 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_data_parser(sub)
     add_plan_parser(sub)
     add_train_parser(sub)
+    add_llm_parser(sub)
     return parser
 
 
@@ -319,6 +322,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
         return int(args.func(args))
     except UsageError as e:
+        print(f"tgpo: error: {printable(one_line(str(e)))}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except LLMError as e:   # an endpoint that is down, stalls or refuses: said, never a traceback
         print(f"tgpo: error: {printable(one_line(str(e)))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

@@ -202,14 +202,56 @@ class StageBar:
 
 
 def add_relevance_option(parser: Any) -> None:
-    """`--relevance-weight W`, the same for every command that runs a learned policy."""
-    from tgpo_embodied.policy.choice import DEFAULT_RELEVANCE_WEIGHT
+    """`--relevance-weight W`, `--samples N` and `--sample-temperature T`, the same for every command that runs a
+    learned policy."""
+    from tgpo_embodied.policy.choice import DEFAULT_RELEVANCE_WEIGHT, DEFAULT_SAMPLE_TEMPERATURE, DEFAULT_SAMPLES
 
     parser.add_argument(
         "--relevance-weight", type=bounded_float(0.0, 100.0), default=DEFAULT_RELEVANCE_WEIGHT, metavar="W",
         help="how strongly the MiniLM encoder's relevance of each scene type to the instruction steers the types a "
              f"learned policy writes (0: the model alone; default {DEFAULT_RELEVANCE_WEIGHT:g}, chosen on the "
              "real-scene dev set; docs/learned-policy.md)")
+    parser.add_argument(
+        "--samples", type=non_negative_int, default=DEFAULT_SAMPLES, metavar="N",
+        help="answers a learned policy samples beside its greedy one; it gives the one the planner finds feasible, "
+             "most of them agree on and, on a tie, the encoder finds closest to the instruction (0: the greedy "
+             f"answer alone; default {DEFAULT_SAMPLES}, chosen on the real-scene dev set)")
+    parser.add_argument(
+        "--sample-temperature", type=bounded_float(0.05, 5.0), default=DEFAULT_SAMPLE_TEMPERATURE, metavar="T",
+        help=f"the temperature of those samples (default {DEFAULT_SAMPLE_TEMPERATURE:g})")
+
+
+def add_llm_options(parser: Any) -> None:
+    """Where an `--policy openai:MODEL` endpoint is and how to call it, the same for every command."""
+    group = parser.add_argument_group("an LLM as the policy (--policy openai:MODEL)")
+    group.add_argument("--llm-url", metavar="URL",
+                       help="base URL of an OpenAI-compatible chat-completions endpoint, e.g. http://127.0.0.1:8000/v1 "
+                            "(vLLM, llama.cpp, Ollama, a hosted API, or 'tgpo llm serve')")
+    group.add_argument("--llm-key-env", metavar="VAR",
+                       help="environment variable holding the API key (never pass a key on the command line); "
+                            "default: none, for a local server")
+    group.add_argument("--llm-timeout", type=positive_float, default=120.0, metavar="S",
+                       help="seconds to wait for one reply before a retry (default 120)")
+    group.add_argument("--llm-retries", type=non_negative_int, default=3, metavar="N",
+                       help="retries with back-off on time-outs, 429 and 5xx (default 3)")
+    group.add_argument("--llm-concurrency", type=positive_int, default=4, metavar="N",
+                       help="requests in flight at once (default 4)")
+    group.add_argument("--llm-cache", metavar="DIR",
+                       help="where replies are cached, keyed by model, prompt, seed and parameters, so a re-run "
+                            "costs no calls (default ~/.cache/tgpo-embodied/llm-replies; 'none': no cache)")
+    group.add_argument("--llm-prompt", choices=("trained", "instructions"), default="trained",
+                       help="the messages sent: 'trained', those the project's checkpoints are trained on; "
+                            "'instructions', the same with the goal predicates and a worked example, for a general "
+                            "model (default trained)")
+
+
+def llm_settings(args: Any) -> Any:
+    """The `--llm-*` options of a parsed command line as `policy.choice.LLMSettings`."""
+    from tgpo_embodied.policy.choice import LLMSettings
+
+    return LLMSettings(url=args.llm_url, key_env=args.llm_key_env, timeout_s=args.llm_timeout,
+                       retries=args.llm_retries, concurrency=args.llm_concurrency, cache_dir=args.llm_cache,
+                       prompt=args.llm_prompt, max_tokens=getattr(args, "max_new_tokens", 1024) or 1024)
 
 
 def resolve_policy(spec: str | None, verifier: object, **kwargs: object) -> object:
@@ -222,7 +264,25 @@ def resolve_policy(spec: str | None, verifier: object, **kwargs: object) -> obje
         raise UsageError(str(err)) from None
 
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_OK", "ArgumentParser", "StageBar", "UsageError", "add_relevance_option",
-           "bounded_float",
-           "load_scene_graph", "non_negative_int", "positive_float", "positive_int", "prepare_out_dir", "printable",
-           "probability", "read_text", "resolve_policy", "say", "scene_path"]
+__all__ = [
+    "EXIT_BAD_INPUT",
+    "EXIT_OK",
+    "ArgumentParser",
+    "StageBar",
+    "UsageError",
+    "add_llm_options",
+    "add_relevance_option",
+    "bounded_float",
+    "llm_settings",
+    "load_scene_graph",
+    "non_negative_int",
+    "positive_float",
+    "positive_int",
+    "prepare_out_dir",
+    "printable",
+    "probability",
+    "read_text",
+    "resolve_policy",
+    "say",
+    "scene_path",
+]

@@ -22,7 +22,9 @@ from typing import Any
 from tgpo_embodied.cli_base import (
     EXIT_OK,
     UsageError,
+    add_llm_options,
     add_relevance_option,
+    llm_settings,
     non_negative_int,
     positive_float,
     positive_int,
@@ -230,7 +232,8 @@ def _run(args: argparse.Namespace, task: Any, out: Path) -> tuple[Any, list[str]
             if args.policy not in ("reference", "random"):   # torch, transformers and the weights: seconds
                 bar(f"loading the policy ({args.policy})", 0, 0)
             policy: Any = resolve_policy(args.policy, verifier, max_new_tokens=args.max_new_tokens,
-                                         relevance_weight=args.relevance_weight)
+                                         relevance_weight=args.relevance_weight, samples=args.samples,
+                                         sample_temperature=args.sample_temperature, llm=llm_settings(args))
             report = run_episode(task, policy, verifier=verifier, failure_prob=args.failure_prob, seed=args.seed,
                                  max_replans=args.max_replans, recorder=recorder, progress=bar)
             notes = list(getattr(recorder, "notes", []) or [])
@@ -264,6 +267,10 @@ def _print_report(report: Any, out: Path, new_folder: bool, notes: list[str]) ->
     if report.dropped_subgoals:
         say(f"(the policy dropped its decoded subgoals {', '.join(map(str, report.dropped_subgoals))}: each "
             "repeats an earlier subgoal)")
+    if report.policy_choice:
+        from tgpo_embodied.cli_plan import choice_line
+
+        say(choice_line(report.policy_choice))
     say()
     say(f"{'#':>3}  {'subgoal':<58} {'status':<17} tries  actions")
     for sub in report.subgoals:
@@ -312,6 +319,7 @@ def add_episode_parser(sub: Any) -> None:
     e.add_argument("--max-new-tokens", type=positive_int, default=768, metavar="N",
                    help="decoding budget of a learned policy, >= 1 (default 768)")
     add_relevance_option(e)
+    add_llm_options(e)
     e.add_argument("--failure-prob", type=probability, default=0.0, metavar="P",
                    help="make each action fail with probability P in [0, 1] (seeded); the runner must recover")
     e.add_argument("--seed", type=int, default=0, help="seed of the layout and the failure injection (default 0)")

@@ -28,7 +28,9 @@ from typing import Any
 from tgpo_embodied.cli_base import (
     EXIT_OK,
     UsageError,
+    add_llm_options,
     add_relevance_option,
+    llm_settings,
     one_line,
     positive_float,
     positive_int,
@@ -226,11 +228,16 @@ def run_fingerprint(args: argparse.Namespace, sources: Sequence[TaskSource]) -> 
     fingerprint: dict[str, Any] = {
         "policy": policy_fingerprint(args.policy), "tasks": [asdict(s) for s in sources], "limit": args.limit,
         "seeds": args.seeds, "time_limit_s": args.time_limit}
-    if args.policy not in ("reference", "random"):   # decoding options only change a learned policy's outputs
+    if (args.policy or "").startswith("openai:"):   # another endpoint or prompt is another run
+        fingerprint["llm"] = {"url": args.llm_url, "prompt": args.llm_prompt, "max_tokens": args.max_new_tokens}
+    elif args.policy not in ("reference", "random"):   # decoding options only change a learned policy's outputs
         fingerprint["decoding"] = {"max_new_tokens": args.max_new_tokens, "free_names": args.free_names,
                                    "free_format": args.free_format, "keep_repeats": args.keep_repeats}
         if getattr(args, "relevance_weight", 0.0):   # absent when off, so earlier runs' folders still resume
             fingerprint["decoding"]["relevance_weight"] = args.relevance_weight
+        if getattr(args, "samples", 0):   # likewise
+            fingerprint["decoding"]["samples"] = args.samples
+            fingerprint["decoding"]["sample_temperature"] = args.sample_temperature
     return fingerprint
 
 
@@ -369,7 +376,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
     with Verifier(workers=args.workers, time_limit_s=args.time_limit) as verifier:
         policy: Any = resolve_policy(args.policy, verifier, allow_random=True, max_new_tokens=args.max_new_tokens,
                                      free_names=args.free_names, free_format=args.free_format,
-                                     keep_repeats=args.keep_repeats, relevance_weight=args.relevance_weight)
+                                     keep_repeats=args.keep_repeats, relevance_weight=args.relevance_weight,
+                                     samples=args.samples, sample_temperature=args.sample_temperature,
+                                     llm=llm_settings(args))
         if args.card and getattr(policy, "path", None) is None:   # said now, not after the whole evaluation
             raise UsageError("--card needs a learned policy loaded from a checkpoint directory")
         start_run(out, fingerprint, args, kept, len(tasks) * len(seeds))
@@ -378,6 +387,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
     write_text_atomic(out / RECORDS, (record_line(r) for r in records))
     write_results(out, policy, args, tasks, records, task_set.skipped)
     return EXIT_OK
+
+
+def choice_counts(records: Sequence[Any]) -> dict[str, int]:
+    """How often a learned policy chose among sampled answers and gave another than its greedy one."""
+    chosen = [r for r in records if r.candidates]
+    return {"chosen_among_samples": len(chosen), "sampled_answer_given": sum(r.chosen != 0 for r in chosen),
+            "none_feasible": sum(r.feasible_candidates == 0 for r in chosen)}
 
 
 def write_results(out: Path, policy: Any, args: argparse.Namespace, tasks: Sequence[Any], records: Sequence[Any],
@@ -391,10 +407,12 @@ def write_results(out: Path, policy: Any, args: argparse.Namespace, tasks: Seque
     summary = summarise(records)
     intents = sr_by_intent(records, tasks)
     repeats = sum(bool(r.dropped_subgoals) for r in records)
+    choices = choice_counts(records)
     write_json_atomic(out / "summary.json", {
         "policy": policy.name, "oracle": policy.is_oracle, "seeds": args.seeds, "tasks": len(tasks),
         "categories": {c: vars(s) for c, s in summary.items()}, "intents": intents,
-        "outputs_with_repeats_dropped": repeats, "skipped_tasks": [asdict(b) for b in skipped]})
+        "outputs_with_repeats_dropped": repeats, "answer_choice": choices,
+        "skipped_tasks": [asdict(b) for b in skipped]})
     table = summary_markdown(policy.name, summary)
     if any(not name.endswith("(not generated)") for name in intents):
         table += "\n" + intent_markdown(intents)
@@ -405,6 +423,10 @@ def write_results(out: Path, policy: Any, args: argparse.Namespace, tasks: Seque
     if args.card:
         _record_in_card(policy, args, summary)
     print(printable(table))
+    if choices["chosen_among_samples"]:
+        print(f"answers chosen among sampled ones: {choices['chosen_among_samples']} of {len(records)}; a sampled "
+              f"answer replaced the greedy one in {choices['sampled_answer_given']}, none was feasible in "
+              f"{choices['none_feasible']} (--samples 0: the greedy answer alone)")
     if repeats:
         print(f"repeated subgoals dropped from {repeats} of {len(records)} outputs (--keep-repeats scores them as "
               "decoded)")
@@ -412,13 +434,16 @@ def write_results(out: Path, policy: Any, args: argparse.Namespace, tasks: Seque
           f"plots   {', '.join(str(p) for p in plots)}")
 
 
-def decoding_rules(free_names: bool, free_format: bool, keep_repeats: bool, relevance_weight: float = 0.0) -> str:
+def decoding_rules(free_names: bool, free_format: bool, keep_repeats: bool, relevance_weight: float = 0.0,
+                   samples: int = 0, sample_temperature: float = 1.0) -> str:
     """How a learned policy was decoded, in words, for its model card: the numbers depend on every rule."""
     rules = ["greedy"]
     rules += [] if free_format else ["layout written"]
     rules += [] if free_names else ["object names from the scene"]
     rules += ["repeated subgoals kept"] if keep_repeats else ["repeated subgoals dropped"]
     rules += [f"encoder relevance fused into the types (weight {relevance_weight:g})"] if relevance_weight else []
+    rules += [f"the best of the greedy answer and {samples} sampled at temperature {sample_temperature:g} (feasible, "
+              "most agreed on, closest by the encoder)"] if samples else []
     return ", ".join(rules)
 
 
@@ -437,10 +462,13 @@ def _record_in_card(policy: Any, args: argparse.Namespace, summary: dict[str, An
     flags = [flag for flag, on in (("--free-names", args.free_names), ("--free-format", args.free_format),
                                    ("--keep-repeats", args.keep_repeats)) if on]
     weight = getattr(args, "relevance_weight", 0.0)
-    flags = [f"--relevance-weight {weight:g}", *flags]
+    samples, temperature = getattr(args, "samples", 0), getattr(args, "sample_temperature", 1.0)
+    flags = [f"--relevance-weight {weight:g}", f"--samples {samples}",
+             *([f"--sample-temperature {temperature:g}"] if samples else []), *flags]
     entry = {
         "command": " ".join([command, *flags]) + (f" --limit {args.limit}" if args.limit else ""), "seeds": args.seeds,
-        "decoding": decoding_rules(args.free_names, args.free_format, args.keep_repeats, weight),
+        "decoding": decoding_rules(args.free_names, args.free_format, args.keep_repeats, weight, samples,
+                                   temperature),
         "categories": {c: {"n": s.n, "sr": round(s.sr_mean, 4), "feasibility": round(s.feas_mean, 4),
                            "completion": round(s.comp_mean, 4), "time_mean_s": round(s.time_mean_s, 3),
                            "time_median_s": round(s.time_median_s, 3)}
@@ -473,6 +501,7 @@ def add_eval_parser(sub: Any) -> None:
                    help="score a learned policy's output as decoded, without dropping the subgoals that repeat an "
                         "earlier one (measures what that rule adds)")
     add_relevance_option(e)
+    add_llm_options(e)
     e.add_argument("--tasks", nargs="+", required=True, metavar="FILE_OR_SPLIT",
                    help="task files (.jsonl/.json), folders of .jsonl files, split names "
                         f"({', '.join(SPLITS)}, looked up in --data) or suites (behavior, recombined, real: "

@@ -17,7 +17,9 @@ from typing import Any
 from tgpo_embodied.cli_base import (
     EXIT_OK,
     UsageError,
+    add_llm_options,
     add_relevance_option,
+    llm_settings,
     load_scene_graph,
     positive_float,
     positive_int,
@@ -51,7 +53,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
             raise UsageError(f"goal {args.goal}: {e}") from None
     with Verifier(time_limit_s=args.time_limit) as verifier:
         policy: Any = resolve_policy(args.policy, verifier, max_new_tokens=args.max_new_tokens,
-                                     relevance_weight=args.relevance_weight)
+                                     relevance_weight=args.relevance_weight, samples=args.samples,
+                                     sample_temperature=args.sample_temperature, llm=llm_settings(args))
         t0 = time.perf_counter()
         request = PolicyRequest(instruction=args.instruction, scene=graph, goal=goal, seed=args.seed)
         try:
@@ -65,19 +68,30 @@ def cmd_plan(args: argparse.Namespace) -> int:
         parsed = parse_policy_output(text)
         print(json.dumps({
             "policy": policy.name, "instruction": args.instruction, "scene": args.scene, "policy_s": policy_s,
-            "output": text, "dropped_subgoals": list(dropped),
+            "output": text, "dropped_subgoals": list(dropped), "choice": proposal.choice,
             "trace": list(parsed.output.trace) if parsed.output is not None else None,
             "verification": result.to_dict()}, indent=2, default=str))
         return EXIT_OK
     say(f"Policy: {policy.name}  ({policy_s:.2f} s)")
     if dropped:
         say(f"(dropped the decoded subgoals {', '.join(map(str, dropped))}: each repeats an earlier subgoal)")
+    if proposal.choice:
+        say(choice_line(proposal.choice))
     say()
     say(text.rstrip() if text.strip() else "(empty output)")
     say()
     say("### Verification ###")
     _print_verification(result)
     return EXIT_OK
+
+
+def choice_line(choice: dict[str, Any]) -> str:
+    """How a learned policy chose its answer among sampled ones, in one line."""
+    if not choice["feasible"]:
+        return f"(none of its {choice['candidates']} answers is feasible: it gives its greedy answer)"
+    which = "its greedy answer" if choice["chosen"] == 0 else f"sampled answer {choice['chosen']}"
+    return (f"(chose {which} of {choice['candidates']}: {choice['feasible']} feasible, {choice['votes']} of them "
+            "ask for these goals)")
 
 
 def add_plan_parser(sub: Any) -> None:
@@ -98,6 +112,7 @@ def add_plan_parser(sub: Any) -> None:
     p.add_argument("--max-new-tokens", type=positive_int, default=768, metavar="N",
                    help="decoding budget of a learned policy, >= 1 (default 768)")
     add_relevance_option(p)
+    add_llm_options(p)
     p.add_argument("--time-limit", type=positive_float, default=10.0, metavar="S",
                    help="seconds per planner call, > 0 (default 10)")
     p.set_defaults(func=cmd_plan)

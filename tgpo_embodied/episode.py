@@ -107,6 +107,8 @@ class EpisodeReport:
     policy_output: str = ""
     #: Entries of the decoded text a learned policy dropped as repeats of earlier subgoals (`repeated_subgoals`).
     dropped_subgoals: list[int] = field(default_factory=list)
+    #: Where a learned policy chose its answer among sampled ones (`candidate_choice.Choice.to_dict`), else None.
+    policy_choice: dict[str, Any] | None = None
     parsed: bool = False
     errors: list[str] = field(default_factory=list)
     subgoals: list[SubgoalLog] = field(default_factory=list)
@@ -174,6 +176,7 @@ def run_episode(task: Task, policy: SubgoalPolicy, *, verifier: Verifier, failur
             request = PolicyRequest(task.instruction, graph, task.goal if policy.is_oracle else None)
             proposal = propose_detailed(policy, request)   # kept: what a learned policy's decoding rules changed
             report.policy_output, report.dropped_subgoals = proposal.text, list(proposal.dropped)
+            report.policy_choice = proposal.choice
         except PolicyError as err:
             report.errors.append(f"policy: {err}")
         report.policy_s = time.perf_counter() - t0

@@ -64,6 +64,11 @@ class EvalRecord:
     #: (`repeated_subgoals`), and the decoded text when it dropped any.
     dropped_subgoals: list[int] = field(default_factory=list)
     decoded_output: str = ""
+    #: Where a learned policy chose among sampled answers (`candidate_choice`): how many answers it had (0: the
+    #: greedy one only), which it gave (0: the greedy one) and how many of them the planner found feasible.
+    candidates: int = 0
+    chosen: int = 0
+    feasible_candidates: int = 0
 
     @property
     def time_s(self) -> float:
@@ -143,11 +148,13 @@ def evaluate_task(task: Task, policy: SubgoalPolicy, verifier: Verifier, seed: i
     errors: list[str] = []
     dropped: tuple[int, ...] = ()
     decoded = ""
+    choice: dict[str, Any] = {}
     request = PolicyRequest(task.instruction, task.scene, task.goal if policy.is_oracle else None, seed=seed)
     try:
         proposal = propose_detailed(policy, request)   # kept: what a learned policy's decoding rules changed
         text, dropped = proposal.text, proposal.dropped
         decoded = proposal.raw if dropped else ""
+        choice = proposal.choice or {}
     except PolicyError as err:
         text, errors = "", [f"policy: {err}"]
     policy_s = time.perf_counter() - t0
@@ -159,7 +166,8 @@ def evaluate_task(task: Task, policy: SubgoalPolicy, verifier: Verifier, seed: i
     nodes = len(task.scene.rooms) + len(task.scene.furnitures) + len(task.scene.objects)
     return EvalRecord(task.id, task.category, seed, s_feas, s_comp, s_feas * s_comp, policy_s, planning_s,
                       errors + list(result.errors), len(result.plan), nodes, len(task.instruction.split()),
-                      preconditions_per_action(result.plan, verifier.domain), text, list(dropped), decoded)
+                      preconditions_per_action(result.plan, verifier.domain), text, list(dropped), decoded,
+                      int(choice.get("candidates", 0)), int(choice.get("chosen", 0)), int(choice.get("feasible", 0)))
 
 
 def evaluate(tasks: Iterable[Task], policy: SubgoalPolicy, verifier: Verifier, seeds: Sequence[int] = (0,),

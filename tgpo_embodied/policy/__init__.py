@@ -4,8 +4,10 @@
 - `reference`: the oracle that reads the goal specification; `random_policy`: the lower bound;
 - `learned`: a causal-LM checkpoint as a policy; `prompt` (and `mentions`) the text it reads; `models` its
   tiers, tokenizer and safetensors checkpoints; `generation` decoding, with `format_constraint` (the output
-  layout) and `name_constraint` (scene names only) as token masks; `repeated_subgoals` its answer without looping
-  subgoals; `teacher_forcing` where its next-token predictions fail;
+  layout) and `name_constraint` (scene names only) as token masks, `relevance` the encoder's opinion of the types;
+  `repeated_subgoals` its answer without looping subgoals; `candidate_choice` its answer chosen among sampled
+  ones; `teacher_forcing` where its next-token predictions fail;
+- `llm_policy`: a chat model behind an OpenAI-compatible endpoint (`tgpo_embodied.llm.client`);
 - `choice`: which policy a command's `--policy` names.
 
 Only the interface is imported here, so that `import tgpo_embodied.policy` stays cheap (no torch).

@@ -7,12 +7,14 @@ policy object.
   (README, "The learned policy");
 - `reference`: the oracle, which reads the task's goal specification (an upper bound, not a learned policy);
 - `random`: the lower bound (`random_policy.RandomPolicy`), where a command allows it;
+- `openai:MODEL`: a chat model behind an OpenAI-compatible endpoint (`llm_policy.LLMPolicy`; `--llm-url`);
 - anything else: a checkpoint directory (e.g. `runs/sft-tiny/final`) or a model spec `models.load_model`
   resolves (`smollm2-135m`, a hub id in the local cache).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +24,25 @@ NAMED_POLICIES = ("default", "reference", "random")
 #: `relevance.py`), selected on the real-scene development set (`tgpo eval --tasks real-dev`; weights 0 to 40 in
 #: "A second opinion on names" of docs/learned-policy.md), never on the test splits or the 71 evaluation tasks.
 DEFAULT_RELEVANCE_WEIGHT = 20.0
+#: Sampled answers a learned policy decodes beside its greedy one in the commands, and their temperature; it
+#: answers with the one `candidate_choice` picks (`--samples N`, 0: the greedy answer alone). Chosen on the same
+#: development set ("Choosing among sampled answers" in docs/learned-policy.md).
+DEFAULT_SAMPLES = 8
+DEFAULT_SAMPLE_TEMPERATURE = 1.0
+
+
+@dataclass(frozen=True)
+class LLMSettings:
+    """Where an `openai:MODEL` policy's endpoint is and how to call it (`--llm-*` options)."""
+
+    url: str | None = None
+    key_env: str | None = None
+    timeout_s: float = 120.0
+    retries: int = 3
+    concurrency: int = 4
+    cache_dir: str | None = None
+    prompt: str = "trained"
+    max_tokens: int = 1024
 
 
 class PolicyChoiceError(ValueError):
@@ -45,13 +66,16 @@ def policy_help(allow_random: bool = False, *, default: str = "reference") -> st
 
 def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, max_new_tokens: int = 768,
                 free_names: bool = False, free_format: bool = False, keep_repeats: bool = False,
-                relevance_weight: float | None = None) -> Any:
+                relevance_weight: float | None = None, samples: int | None = None,
+                sample_temperature: float | None = None, llm: LLMSettings | None = None) -> Any:
     """The policy `spec` names (see the module docstring); PolicyChoiceError when it names none.
     `free_names` decodes a learned policy without limiting its object names to the scene's, `free_format` without
     writing the output layout for it, `keep_repeats` answers with the decoded text, repeated subgoals and all
     (each to measure what that rule adds); `relevance_weight` fuses the encoder's relevance of the scene's types to
     the instruction into the types a learned policy writes (`relevance`; None: `DEFAULT_RELEVANCE_WEIGHT`, selected
-    on the real-scene dev set)."""
+    on the real-scene dev set); `samples` answers sampled at `sample_temperature` beside the greedy one, the policy
+    answering with the one `candidate_choice` picks (None: `DEFAULT_SAMPLES`, `DEFAULT_SAMPLE_TEMPERATURE`);
+    `llm` says where an `openai:MODEL` policy's endpoint is."""
     if spec == "reference":
         from tgpo_embodied.policy.reference import ReferencePolicy
 
@@ -62,6 +86,8 @@ def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, 
         from tgpo_embodied.policy.random_policy import RandomPolicy
 
         return RandomPolicy()
+    if spec is not None and spec.startswith("openai:"):
+        return _llm_policy(spec, llm or LLMSettings())
     if spec in (None, "default"):
         path = default_checkpoint()
         if path is None:
@@ -81,10 +107,38 @@ def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, 
     try:
         return LearnedPolicy(target, max_new_tokens=max_new_tokens, ground_names=not free_names,
                               follow_format=not free_format, drop_repeats=not keep_repeats,
-                              relevance_weight=weight)
+                              relevance_weight=weight,
+                              samples=DEFAULT_SAMPLES if samples is None else samples,
+                              sample_temperature=(DEFAULT_SAMPLE_TEMPERATURE if sample_temperature is None
+                                                  else sample_temperature), verifier=verifier)
     except (OSError, ValueError, ModelUnavailable) as err:
         raise PolicyChoiceError(f"cannot load the policy checkpoint {target}: {err}") from None
 
 
-__all__ = ["DEFAULT_CHECKPOINT", "DEFAULT_RELEVANCE_WEIGHT", "NAMED_POLICIES", "PolicyChoiceError",
+def _llm_policy(spec: str, settings: LLMSettings) -> Any:
+    from tgpo_embodied.llm.client import ChatClient, LLMError, api_key_from_env
+    from tgpo_embodied.policy.llm_policy import LLMPolicy
+
+    model = spec.removeprefix("openai:")
+    if not model:
+        raise PolicyChoiceError("--policy openai:MODEL needs the model's name (e.g. openai:gpt-4o-mini)")
+    if not settings.url:
+        raise PolicyChoiceError(f"--policy {spec} needs --llm-url URL, the endpoint's base URL (e.g. "
+                                "http://127.0.0.1:8000/v1; 'tgpo llm serve' starts a local one)")
+    cache = settings.cache_dir
+    if cache is None:
+        from tgpo_embodied.cache_paths import cache_dir
+
+        cache = str(cache_dir() / "llm-replies")
+    try:
+        client = ChatClient(settings.url, model, api_key=api_key_from_env(settings.key_env),
+                            timeout_s=settings.timeout_s, max_retries=settings.retries,
+                            concurrency=settings.concurrency, cache_dir=None if cache == "none" else cache)
+        return LLMPolicy(client, prompt=settings.prompt, max_tokens=settings.max_tokens)
+    except (LLMError, ValueError) as err:
+        raise PolicyChoiceError(str(err)) from None
+
+
+__all__ = ["DEFAULT_CHECKPOINT", "DEFAULT_RELEVANCE_WEIGHT", "DEFAULT_SAMPLES", "DEFAULT_SAMPLE_TEMPERATURE",
+           "NAMED_POLICIES", "LLMSettings", "PolicyChoiceError",
            "default_checkpoint", "make_policy", "policy_help"]

@@ -10,7 +10,7 @@ the request only because the oracle needs it; a learned policy must not read it,
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 from planner.goals import GoalSpec
 from scenes.graph import SceneGraph
@@ -55,6 +55,8 @@ class Proposal:
     raw: str
     #: 1-based entry numbers (in `raw`) of the subgoals dropped as repeats of earlier ones.
     dropped: tuple[int, ...] = ()
+    #: Where the answer was chosen among sampled ones (`candidate_choice.Choice.to_dict`), else None.
+    choice: dict[str, Any] | None = None
 
 
 def propose_detailed(policy: SubgoalPolicy, request: PolicyRequest) -> Proposal:

@@ -24,6 +24,10 @@ from tgpo_embodied.policy.name_constraint import SceneNames
 from tgpo_embodied.policy.prompt import SCENE_FORMATS, build_prompt, card_mentions, card_scene_format
 from tgpo_embodied.policy.repeated_subgoals import drop_repeated_subgoals
 
+#: A sampled answer may run to this many times the greedy answer's tokens, plus the slack (`samples`); a longer one
+#: is cut there, does not parse and is not chosen.
+SAMPLE_LENGTH_FACTOR = 2
+SAMPLE_LENGTH_SLACK = 64
 #: Houses whose scene prefix a policy keeps (an entry of SmolLM2-135M is ~46 MB per 1,000 prefix tokens).
 PREFIX_CACHE_HOUSES = 2
 
@@ -42,6 +46,9 @@ class LearnedPolicy:
     (`repeated_subgoals`: greedy decoding of a small model loops); `complete` always returns what was decoded.
     `relevance_weight > 0` fuses the MiniLM encoder's relevance of each scene type to the instruction into the
     types it writes (`relevance`; the commands use `choice.DEFAULT_RELEVANCE_WEIGHT`).
+    `samples > 0` (with `greedy=True` and a `verifier`) also samples that many answers at `sample_temperature`
+    and answers with the one `candidate_choice.choose` picks among them and the greedy one: feasible by the
+    verifier (which never sees a goal), most agreed on, closest to the instruction by the encoder.
     """
 
     is_oracle = False
@@ -49,12 +56,14 @@ class LearnedPolicy:
     def __init__(self, checkpoint_path: str | Path, *, greedy: bool = True, temperature: float = 1.0,
                  top_p: float = 1.0, max_new_tokens: int = 1024, device: str | None = None,
                  name: str | None = None, ground_names: bool = True, follow_format: bool = True,
-                 drop_repeats: bool = True, relevance_weight: float = 0.0) -> None:
+                 drop_repeats: bool = True, relevance_weight: float = 0.0, samples: int = 0,
+                 sample_temperature: float = 1.0, verifier: Any = None) -> None:
         checkpoint = load_model(checkpoint_path, device=device)
         self._init(checkpoint.model, checkpoint.tokenizer, name or Path(str(checkpoint_path)).name, greedy=greedy,
                    temperature=temperature, top_p=top_p, max_new_tokens=max_new_tokens,
                    ground_names=ground_names, follow_format=follow_format, drop_repeats=drop_repeats,
                    relevance_weight=relevance_weight)
+        self.set_candidates(samples, sample_temperature, verifier)
         self.card = checkpoint.card
         self.mentions = card_mentions(self.card)
         #: The scene format of its prompts: the one it was trained on (`prompt.card_scene_format`).
@@ -94,6 +103,19 @@ class LearnedPolicy:
         self.language_prior = has_prior(model)
         #: The scene prefixes of the last houses (see the module docstring); `hits` / `misses` count its use.
         self.prefix_cache = PrefixCache(max_entries=PREFIX_CACHE_HOUSES)
+        self.set_candidates(0, 1.0, None)
+
+    def set_candidates(self, samples: int, temperature: float = 1.0, verifier: Any = None) -> None:
+        """Answer with the best of the greedy answer and `samples` sampled ones (`candidate_choice`; 0: the greedy
+        answer alone). The choice needs a `verifier` (`planner.verifier.Verifier`) for the answers' feasibility."""
+        if samples < 0:
+            raise ValueError(f"samples must be >= 0, got {samples}")
+        if samples and verifier is None:
+            raise ValueError("choosing among sampled answers needs a verifier for their feasibility")
+        if temperature <= 0:
+            raise ValueError(f"sample temperature must be > 0, got {temperature}")
+        #: Sampled answers decoded beside the greedy one per request (`candidate_choice`).
+        self.samples, self.sample_temperature, self.verifier = samples, temperature, verifier
 
     def prompt(self, request: PolicyRequest) -> str:
         """The model's input for a request: instruction and scene only."""
@@ -101,8 +123,10 @@ class LearnedPolicy:
                             scene_format=self.scene_format)
 
     def complete(self, requests: Sequence[PolicyRequest], *, forced_prefixes: Sequence[str | None] | None = None,
-                 num_samples: int = 1) -> list[Completion]:
-        """Completions (with token ids) for several requests; sampling is seeded by the first request's seed."""
+                 num_samples: int = 1, greedy: bool | None = None, temperature: float | None = None,
+                 max_new_tokens: int | None = None) -> list[Completion]:
+        """Completions (with token ids) for several requests; sampling is seeded by the first request's seed.
+        `greedy` / `temperature` / `max_new_tokens` override the policy's own for this call."""
         if not requests:
             return []
         prompts = [self.prompt(r) for r in requests]
@@ -118,8 +142,10 @@ class LearnedPolicy:
                                                   self.relevance_weight)
                                   for r in requests]
         return generate(self.model, self.tokenizer, prompts, **extra,
-                        forced_prefixes=forced_prefixes, greedy=self.greedy, temperature=self.temperature,
-                        top_p=self.top_p, max_new_tokens=self.max_new_tokens, num_samples=num_samples,
+                        forced_prefixes=forced_prefixes, greedy=self.greedy if greedy is None else greedy,
+                        temperature=self.temperature if temperature is None else temperature,
+                        top_p=self.top_p, num_samples=num_samples,
+                        max_new_tokens=self.max_new_tokens if max_new_tokens is None else max_new_tokens,
                         seed=requests[0].seed,
                         scene_names=[SceneNames.of_scene(r.scene) for r in requests] if self.ground_names else None,
                         follow_format=self.follow_format, prefix_cache=self.prefix_cache)
@@ -129,8 +155,17 @@ class LearnedPolicy:
         return drop_repeated_subgoals(text) if self.drop_repeats else Proposal(text, text)
 
     def propose_detailed(self, request: PolicyRequest) -> Proposal:
-        """`propose` with the decoded text and the subgoals dropped from it."""
-        return self.answer(self.complete([request])[0].text)
+        """`propose` with the decoded text, the subgoals dropped from it and, with `samples`, the choice made."""
+        greedy = self.complete([request])[0]
+        first = self.answer(greedy.text)
+        if not self.samples or not self.greedy:
+            return first
+        # a sample far longer than the greedy answer is a loop that would hold the whole batch to the token limit
+        budget = min(self.max_new_tokens, SAMPLE_LENGTH_FACTOR * len(greedy.generated_ids) + SAMPLE_LENGTH_SLACK)
+        sampled = self.complete([request], num_samples=self.samples, greedy=False,
+                                temperature=self.sample_temperature, max_new_tokens=budget)
+        proposals = [first, *(self.answer(c.text) for c in sampled)]
+        return choose_proposal(proposals, request, self.verifier)
 
     def propose(self, request: PolicyRequest) -> str:
         """The policy output text for one request (possibly malformed)."""
@@ -138,9 +173,32 @@ class LearnedPolicy:
 
     def propose_many(self, requests: Sequence[PolicyRequest]) -> list[str]:
         """`propose` for several requests in batches (greedy: the same texts as one by one, up to float noise)."""
-        if self.greedy:
+        if self.greedy and not self.samples:
             return [self.answer(c.text).text for c in self.complete(requests)]
         return [self.propose(r) for r in requests]
 
 
-__all__ = ["LearnedPolicy"]
+def choose_proposal(proposals: Sequence[Proposal], request: PolicyRequest, verifier: Any) -> Proposal:
+    """The proposal `candidate_choice.choose` picks: each answer checked by the verifier without a goal (the
+    policy never reads one), the encoder asked only where the vote ties."""
+    from tgpo_embodied.policy.candidate_choice import Candidate, answer_reading, choose, needs_similarity
+
+    candidates = []
+    for proposal in proposals:
+        result = verifier.verify(request.scene, proposal.text, None)
+        goals = tuple(atom for sub in result.subgoals for atom in sub.goal) if result.parsed else ()
+        candidates.append(Candidate(proposal.text, result.feasible, goals))
+    tied = needs_similarity(candidates)
+    similarities: dict[int, float] = {}
+    if tied:
+        from tgpo_embodied.policy.language_prior import shared_encoder
+
+        vectors = shared_encoder().encode([request.instruction,
+                                           *(answer_reading(candidates[i].goals) for i in tied)])
+        similarities = {i: float(v @ vectors[0]) for i, v in zip(tied, vectors[1:], strict=True)}
+    choice = choose(candidates, similarities)
+    chosen = proposals[choice.index]
+    return Proposal(chosen.text, chosen.raw, chosen.dropped, choice=choice.to_dict())
+
+
+__all__ = ["LearnedPolicy", "choose_proposal"]

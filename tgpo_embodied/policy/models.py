@@ -27,7 +27,6 @@ import copy
 import datetime as _dt
 import importlib.util
 import json
-import os
 import shutil
 import tempfile
 from collections.abc import Iterable, Sequence
@@ -46,6 +45,7 @@ from transformers import (
     Qwen2ForCausalLM,
 )
 
+from tgpo_embodied.cache_paths import cache_dir
 from tgpo_embodied.policy.quiet_loading import quiet_loading
 
 ENDOFTEXT, IM_START, IM_END, PAD = "<|endoftext|>", "<|im_start|>", "<|im_end|>", "<|pad|>"
@@ -251,12 +251,6 @@ def resolve_base(spec: str) -> str | Path:
         if candidate.is_dir():
             return candidate
     return spec
-
-
-def cache_dir() -> Path:
-    """`$TGPO_CACHE`, else `~/.cache/tgpo-embodied`."""
-    env = os.environ.get("TGPO_CACHE")
-    return Path(env).expanduser() if env else Path.home() / ".cache" / "tgpo-embodied"
 
 
 def smollm2_gguf_path() -> Path:
