@@ -47,6 +47,28 @@ def check_method(method: str) -> None:
         raise ConfigError(f"unknown method {method!r}; available: {', '.join(METHODS)}")
 
 
+
+def make_corrector(cfg: Any, verifier: Any) -> Any:
+    """TGPO's trace corrector as the config names it; an `llm` one is checked to answer before training starts
+    (a TrainingError naming the endpoint otherwise)."""
+    if cfg.corrector == "programmatic":
+        from tgpo_embodied.training.trace_correction import ProgrammaticCorrector
+
+        return ProgrammaticCorrector(verifier)
+    from tgpo_embodied.cache_paths import cache_dir
+    from tgpo_embodied.llm.client import ChatClient, LLMError, api_key_from_env
+    from tgpo_embodied.training.llm_corrector import LLMTraceCorrector
+
+    try:
+        key = api_key_from_env(cfg.llm_key_env)
+        ChatClient(cfg.llm_url, cfg.llm_model, api_key=key, timeout_s=cfg.llm_timeout_s).chat(  # not cached
+            [{"role": "user", "content": "Reply with OK."}], max_tokens=4)
+        client = ChatClient(cfg.llm_url, cfg.llm_model, api_key=key, timeout_s=cfg.llm_timeout_s,
+                            cache_dir=cache_dir() / "llm-replies")
+    except LLMError as err:
+        raise TrainingError(f"corrector: llm: {err}") from None
+    return LLMTraceCorrector(client)
+
 def split_probe(tasks: list[Any], probe: int) -> tuple[list[Any], list[Any]]:
     """(train, probe): the last `probe` tasks are the probe set, never trained on; at least one task trains."""
     if len(tasks) < 2:
@@ -211,8 +233,6 @@ def run_rl(method: str, cfg: RLRunConfig, *, resume: bool = False, progress: boo
     from tgpo_embodied.task import TaskError, iter_tasks
     from tgpo_embodied.training.rl_trainer import PriorRows, build_trainer, make_rollout_func
     from tgpo_embodied.training.rollouts import GroupLayout, RolloutEngine, RolloutSettings
-    from tgpo_embodied.training.trace_correction import ProgrammaticCorrector
-
     say = log or (lambda m: print(m, file=sys.stderr))
     check_method(method)
     cfg.validate()
@@ -265,7 +285,7 @@ def run_rl(method: str, cfg: RLRunConfig, *, resume: bool = False, progress: boo
                                temperature=cfg.temperature, top_p=cfg.top_p, max_new_tokens=cfg.max_new_tokens,
                                batch_size=cfg.decode_batch, verify_parallel=cfg.verify_workers)
     verifier = Verifier(workers=cfg.verify_workers)
-    corrector = ProgrammaticCorrector(verifier) if method == "tgpo" else None
+    corrector = make_corrector(cfg, verifier) if method == "tgpo" else None
     engine = RolloutEngine(policy(model), verifier, settings, corrector=corrector)
     prior_rows = PriorRows(tokenizer) if has_prior(model) else None
     rollout_func = make_rollout_func(engine, {t.id: t for t in train}, seed=cfg.seed,

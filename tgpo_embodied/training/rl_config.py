@@ -21,6 +21,7 @@ from tgpo_embodied.training.config import ConfigError, read_config_mapping
 METHODS = ("grpo", "reinforce-pp", "tgpo")
 PLANNED_METHODS = ("tgpo-e2e",)
 SELECTION_RULES = ("lowest", "first")
+CORRECTORS = ("programmatic", "llm")
 AGGREGATIONS = ("sequence-mean", "token-mean")
 
 
@@ -53,6 +54,13 @@ class RLRunConfig:
     selection: str = "lowest"
     #: TGPO: whether the forced trace tokens are in the loss (the paper: yes, without importance correction).
     forced_in_loss: bool = True
+    #: TGPO's trace corrector: `programmatic` (the goal specification and the verifier) or `llm` (the paper's
+    #: Trace Improver over an OpenAI-compatible endpoint: `llm_url`, `llm_model`, the key in `llm_key_env`).
+    corrector: str = "programmatic"
+    llm_url: str | None = None
+    llm_model: str | None = None
+    llm_key_env: str | None = None
+    llm_timeout_s: float = 120.0
     prompts_per_step: int = 8
     updates_per_step: int = 1
     micro_batch: int = 10
@@ -114,6 +122,12 @@ class RLRunConfig:
              f"subsample_nodes must be [min, max] with 1 <= min <= max, got {self.subsample_nodes}")
         need(self.free >= 2, "free must be >= 2: a group-relative advantage needs two rollouts to compare")
         need(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
+        need(self.corrector in CORRECTORS, f"corrector must be one of {', '.join(CORRECTORS)}, got "
+             f"{self.corrector!r}")
+        need(self.corrector != "llm" or (bool(self.llm_url) and bool(self.llm_model)),
+             "corrector: llm needs llm_url (an OpenAI-compatible endpoint, e.g. http://127.0.0.1:8000/v1) and "
+             "llm_model")
+        need(self.llm_timeout_s > 0, f"llm_timeout_s must be > 0, got {self.llm_timeout_s}")
         need(self.selection in SELECTION_RULES, f"selection must be one of {', '.join(SELECTION_RULES)}, got "
              f"{self.selection!r}")
         need(self.aggregation in AGGREGATIONS, f"aggregation must be one of {', '.join(AGGREGATIONS)}, got "
