@@ -9,7 +9,6 @@ import pytest
 
 from planner.goals import GoalSpec
 from planner.verifier import Verifier
-from scenes.reader import load_scene
 from tgpo_embodied.evaluation import EvalRecord, evaluate_task
 from tgpo_embodied.policy import PolicyRequest, Proposal
 from tgpo_embodied.policy.candidate_choice import (
@@ -80,11 +79,6 @@ def test_without_a_feasible_answer_the_greedy_one_stands():
     assert (choice.index, choice.feasible, choice.votes) == (0, 0, 0)
     with pytest.raises(ValueError, match="no candidates"):
         choose([])
-
-
-@pytest.fixture(scope="module")
-def scene():
-    return load_scene(EXAMPLES / "coffee_scene.json")
 
 
 @pytest.fixture(scope="module")

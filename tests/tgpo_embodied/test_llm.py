@@ -17,7 +17,6 @@ import pytest
 
 from planner.goals import GoalSpec
 from planner.verifier import Verifier
-from scenes.reader import load_scene
 from tgpo_embodied.evaluation import evaluate_task
 from tgpo_embodied.llm.client import ChatClient, LLMError, api_key_from_env
 from tgpo_embodied.llm.server import Generated, Overloaded, TransformersBackend, start_in_thread
@@ -156,11 +155,6 @@ def test_an_api_key_is_read_from_the_named_environment_variable_only(monkeypatch
         api_key_from_env("TGPO_TEST_KEY")
     monkeypatch.setenv("TGPO_TEST_KEY", "sk-test")
     assert api_key_from_env("TGPO_TEST_KEY") == "sk-test" and api_key_from_env(None) == "not-needed"
-
-
-@pytest.fixture(scope="module")
-def scene():
-    return load_scene(EXAMPLES / "coffee_scene.json")
 
 
 def test_an_llm_policy_is_scored_by_the_verifier_as_it_answers(serve, scene, tmp_path):
