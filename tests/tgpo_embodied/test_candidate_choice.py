@@ -58,8 +58,8 @@ def test_goal_phrases_read_as_plain_requests_with_type_words():
 
 
 def test_infeasible_answers_are_out_and_the_most_agreed_goal_set_wins():
-    candidates = [Candidate("g", False, LAMP), Candidate("a", True, MUG), Candidate("b", True, LAMP),
-                  Candidate("c", True, tuple(reversed(MUG))), Candidate("d", False, MUG)]
+    candidates = [Candidate(False, LAMP), Candidate(True, MUG), Candidate(True, LAMP),
+                  Candidate(True, tuple(reversed(MUG))), Candidate(False, MUG)]
     choice = choose(candidates)
     # the greedy answer is infeasible; the mug is asked for by two feasible answers (order does not matter)
     assert (choice.index, choice.feasible, choice.votes) == (1, 3, 2)
@@ -67,7 +67,7 @@ def test_infeasible_answers_are_out_and_the_most_agreed_goal_set_wins():
 
 
 def test_a_tie_is_broken_by_the_encoder_then_by_the_order():
-    candidates = [Candidate("g", True, LAMP), Candidate("a", True, MUG)]
+    candidates = [Candidate(True, LAMP), Candidate(True, MUG)]
     assert needs_similarity(candidates) == [0, 1]
     assert choose(candidates, {0: 0.2, 1: 0.7}).index == 1
     assert choose(candidates, {0: 0.7, 1: 0.2}).index == 0
@@ -75,7 +75,7 @@ def test_a_tie_is_broken_by_the_encoder_then_by_the_order():
 
 
 def test_without_a_feasible_answer_the_greedy_one_stands():
-    choice = choose([Candidate("g", False), Candidate("a", False, MUG)])
+    choice = choose([Candidate(False), Candidate(False, MUG)])
     assert (choice.index, choice.feasible, choice.votes) == (0, 0, 0)
     with pytest.raises(ValueError, match="no candidates"):
         choose([])

@@ -184,7 +184,9 @@ def test_a_served_checkpoint_answers_a_real_request_through_tgpo_plan(serve, sce
     result = json.loads(capsys.readouterr().out)
     assert code == 0 and result["policy"] == "openai:tgpo-tiny-sft"
     assert "### Task Decomposition ###" in result["output"]     # the trained format, written by the served model
-    assert result["verification"]["parsed"] in (True, False)   # scored as it came, whatever it says
+    with Verifier() as verifier:   # scored as it came: the same verdict as verifying the served text directly
+        direct = verifier.verify(scene, result["output"], None)
+    assert (result["verification"]["parsed"], result["verification"]["feasible"]) == (direct.parsed, direct.feasible)
 
 
 def test_the_commands_say_what_an_llm_policy_needs(capsys):

@@ -23,7 +23,7 @@ import os
 import threading
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -73,7 +73,6 @@ class ResponseCache:
     no half-written reply)."""
 
     folder: Path
-    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def get(self, key: str) -> ChatReply | None:
         path = self.folder / f"{key}.json"
@@ -91,8 +90,7 @@ class ResponseCache:
         tmp.write_text(json.dumps({"text": reply.text, "prompt_tokens": reply.prompt_tokens,
                                    "completion_tokens": reply.completion_tokens,
                                    "finish_reason": reply.finish_reason}))
-        with self._lock:
-            os.replace(tmp, path)
+        os.replace(tmp, path)   # atomic: a reader sees the old reply or the new one
 
 
 def api_key_from_env(variable: str | None) -> str:

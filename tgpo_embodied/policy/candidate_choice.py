@@ -49,10 +49,8 @@ NEGATED_GOAL_PHRASES = {
 
 @dataclass(frozen=True)
 class Candidate:
-    """One decoded answer as the choice sees it."""
+    """One decoded answer as the choice sees it (its text stays with the caller, in the same order)."""
 
-    #: The answer text (repeated subgoals already dropped where the policy drops them).
-    text: str
     #: It parsed and the planner reached every subgoal from the state the earlier ones left.
     feasible: bool
     #: The goal atoms of its subgoals, in order (empty when it did not parse).
@@ -94,10 +92,7 @@ def goal_phrase(atom: str) -> str:
     template = (NEGATED_GOAL_PHRASES if negated else GOAL_PHRASES).get(predicate)
     if template is None:
         return " ".join([("not " if negated else "") + predicate.replace("_", " "), *args])
-    if predicate in ("p_holding", "holding", "agent_at", "person_at"):
-        args = [args[0] if args else "", args[1] if len(args) > 1 else ""]
-    args += [""] * (2 - len(args))
-    return " ".join(template.format(*args).split())
+    return " ".join(template.format(*args, "", "").split())   # a missing argument reads as nothing
 
 
 def answer_reading(goals: Sequence[str]) -> str:

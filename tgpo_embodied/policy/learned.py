@@ -183,11 +183,13 @@ def choose_proposal(proposals: Sequence[Proposal], request: PolicyRequest, verif
     policy never reads one), the encoder asked only where the vote ties."""
     from tgpo_embodied.policy.candidate_choice import Candidate, answer_reading, choose, needs_similarity
 
-    candidates = []
+    checked: dict[str, Candidate] = {}   # samples often repeat an answer: each text is verified once
     for proposal in proposals:
-        result = verifier.verify(request.scene, proposal.text, None)
-        goals = tuple(atom for sub in result.subgoals for atom in sub.goal) if result.parsed else ()
-        candidates.append(Candidate(proposal.text, result.feasible, goals))
+        if proposal.text not in checked:
+            result = verifier.verify(request.scene, proposal.text, None)
+            goals = tuple(atom for sub in result.subgoals for atom in sub.goal) if result.parsed else ()
+            checked[proposal.text] = Candidate(result.feasible, goals)
+    candidates = [checked[p.text] for p in proposals]
     tied = needs_similarity(candidates)
     similarities: dict[int, float] = {}
     if tied:
