@@ -14,6 +14,8 @@ def cmd_llm_serve(args: argparse.Namespace) -> int:
     from tgpo_embodied.policy.choice import default_checkpoint
     from tgpo_embodied.policy.models import ModelUnavailable
 
+    if args.port > 65535:   # said before the model loads
+        raise UsageError(f"--port {args.port}: must be at most 65535")
     spec = args.model
     if spec == "default":
         path = default_checkpoint()
@@ -25,8 +27,6 @@ def cmd_llm_serve(args: argparse.Namespace) -> int:
         backend = TransformersBackend(spec, name=args.name)
     except (OSError, ValueError, ModelUnavailable) as err:
         raise UsageError(f"cannot serve {spec}: {err}") from None
-    if args.port > 65535:
-        raise UsageError(f"--port {args.port}: must be at most 65535")
     try:
         server = ChatServer(backend, args.host, args.port, quiet=not args.log_requests)
     except OSError as err:

@@ -41,12 +41,8 @@ class SharedPrefix:
         """The layers of a one-row `DynamicCache` (not copied: the prefix is only read)."""
         return SharedPrefix(tuple(layer.keys for layer in cache.layers), tuple(layer.values for layer in cache.layers))
 
-    @property
-    def length(self) -> int:
-        return int(self.keys[0].shape[2]) if self.keys else 0
 
-
-def _suffix_allowed(attention_mask: torch.Tensor | None, rows: int, q_len: int, kv_len: int,
+def _suffix_allowed(attention_mask: torch.Tensor | None, q_len: int, kv_len: int,
                     device: torch.device) -> torch.Tensor | None:
     """Which suffix positions each query may attend to, [rows or 1, 1, q, kv] bool (None: all)."""
     if attention_mask is None:   # the mask builder skipped it: plain causal within the suffix
@@ -76,7 +72,7 @@ def shared_prefix_attention(module: torch.nn.Module, query: torch.Tensor, key: t
     scale = scaling if scaling is not None else dim ** -0.5
     on_prefix = torch.einsum("bgrqd,gpd->bgrqp", grouped, prefix_keys) * scale
     on_suffix = torch.einsum("bgrqd,bgsd->bgrqs", grouped, key) * scale
-    allowed = _suffix_allowed(attention_mask, rows, q_len, key.shape[2], query.device)
+    allowed = _suffix_allowed(attention_mask, q_len, key.shape[2], query.device)
     if allowed is not None:
         on_suffix = on_suffix.masked_fill(~allowed[:, :, None], float("-inf"))
     weights = torch.softmax(torch.cat([on_prefix, on_suffix], dim=-1).float(), dim=-1).to(query.dtype)
