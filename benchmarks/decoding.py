@@ -10,9 +10,11 @@ scene, all under the output layout and the scene's names (`follow_format`, `scen
   same instruction again, so that both write the same completion): seconds per completion and for the prompt
   alone (`max_new_tokens=1`);
 
-and for the example scene's prompt, a group of 10 sampled completions (the RL issue's group): old, new with the
-scene and prompt run once for the group (shared), new with every sample running its own prompt (not shared), and
-the shared group one row at a time instead of batched. Medians over `--repeats`; ratios new/old of the same run.
+and for the example scene's prompt and the last demo scene's, a group of 10 sampled completions (the RL issue's
+group): old, new with the scene and prompt run once for the group (shared), new with every sample running its own
+prompt (not shared), the shared group with a copy of the prompt's cache per row (how samples attended before
+`shared_prefix_attention`; the texts must agree), and the shared group one row at a time instead of batched.
+Medians over `--repeats`; ratios of the same run.
 
     python benchmarks/decoding.py [--threads 2] [--repeats 3] [--smollm2-repeats 1] [--demo-scenes 2]
                                   [--max-new-tokens 200] [--samples 10] [--no-smollm2]
@@ -124,23 +126,29 @@ def _samples(model: Any, tokenizer: Any, label: str, scene: Any, args: argparse.
     variants = {"old": {"engine": "hf", "batch_size": args.samples},
                 "new_shared": {"batch_size": args.samples},
                 "new_not_shared": {"batch_size": args.samples, "share_prefix": False},
+                "new_copied_kv": {"batch_size": args.samples, "shared_attention": False},
                 "new_shared_batch1": {"batch_size": 1}}
     times: dict[str, list[float]] = {k: [] for k in variants}
     out: dict[str, Any] = {"prompt": label, "samples": args.samples, "max_new_tokens": args.sample_tokens,
                            "repeats": repeats}
+    texts: dict[str, list[str]] = {}
     for _ in range(repeats):
         for key, extra in variants.items():
             seconds, n, completions = _timed(forwards, lambda x=extra: generate(model, tokenizer, prompt,
                                                                                 **kwargs, **x))
             times[key].append(seconds)
+            texts[key] = [c.text for c in completions]
             out[f"{key}_forwards"] = n
             out[f"{key}_tokens"] = sum(len(c.generated_ids) for c in completions)
+    same = texts["new_shared"] == texts["new_copied_kv"]
     for key in variants:
         out[f"{key}_s"] = _median(times[key])
         out[f"{key}_tokens_per_s"] = out[f"{key}_tokens"] / out[f"{key}_s"]
-    for key in ("new_shared", "new_not_shared", "new_shared_batch1"):
+    for key in ("new_shared", "new_not_shared", "new_copied_kv", "new_shared_batch1"):
         out[f"ratio_{key}_to_old"] = out[f"{key}_s"] / out["old_s"]
     out["ratio_shared_to_not_shared"] = out["new_shared_s"] / out["new_not_shared_s"]
+    out["ratio_shared_to_copied_kv"] = out["new_shared_s"] / out["new_copied_kv_s"]
+    out["same_as_copied_kv"] = same
     return out
 
 
@@ -158,10 +166,12 @@ def measure(name: str, model: Any, tokenizer: Any, scenes: list[tuple[str, Any]]
         greedy.append(row)
         print(f"  {name} {label}: old {row['old_s']:.2f} s, new {row['new_s']:.2f} s, "
               f"cached {row['cached_s']:.2f} s", flush=True)
-    label, scene = scenes[0]
-    samples = _samples(model, tokenizer, label, scene, args, repeats, forwards)
-    print(f"  {name} {args.samples} samples: old {samples['old_s']:.2f} s, new shared {samples['new_shared_s']:.2f} s",
-          flush=True)
+    samples = []
+    for label, scene in scenes[:1] + scenes[1:][-1:]:   # the example house and the last demo house
+        row = _samples(model, tokenizer, label, scene, args, repeats, forwards)
+        samples.append(row)
+        print(f"  {name} {args.samples} samples, {label}: old {row['old_s']:.2f} s, new shared "
+              f"{row['new_shared_s']:.2f} s", flush=True)
     forwards._handle.remove()
     return {"model": name, "greedy": greedy, "samples": samples}
 
@@ -181,15 +191,15 @@ def _print(results: list[dict[str, Any]], args: argparse.Namespace) -> None:
                   f"{g['prompt_first_s']:.2f}/{g['prompt_cached_s']:.2f} |")
     print(f"\n{args.samples} sampled completions of one prompt (temperature 1), seconds per group "
           "(tokens/s of all rows)\n")
-    print("| model | prompt | max new | old | new shared | new not shared | new shared, batch 1 | "
-          "shared/old | shared/not shared |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for r in results:
-        s = r["samples"]
+    print("| model | prompt | max new | old | new shared | new not shared | new, a cache copy per row | "
+          "new shared, batch 1 | shared/old | shared/not shared | shared/copy per row | same texts |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r, s in ((result, row) for result in results for row in result["samples"]):
         cells = " | ".join(f"{s[k + '_s']:.2f} ({s[k + '_tokens_per_s']:.0f})"
-                           for k in ("old", "new_shared", "new_not_shared", "new_shared_batch1"))
+                           for k in ("old", "new_shared", "new_not_shared", "new_copied_kv", "new_shared_batch1"))
         print(f"| {r['model']} | {s['prompt']} | {s['max_new_tokens']} | {cells} | "
-              f"{s['ratio_new_shared_to_old']:.2f} | {s['ratio_shared_to_not_shared']:.2f} |")
+              f"{s['ratio_new_shared_to_old']:.2f} | {s['ratio_shared_to_not_shared']:.2f} | "
+              f"{s['ratio_shared_to_copied_kv']:.2f} | {'yes' if s['same_as_copied_kv'] else 'no'} |")
 
 
 def main() -> None:

@@ -174,6 +174,7 @@ def generate(
     engine: str = "fast",
     prefix_cache: PrefixCache | None = None,
     share_prefix: bool = True,
+    shared_attention: bool = True,
     forced_spans: bool = True,
     prompt_embeds: Sequence[torch.Tensor | None] | None = None,
     relevance: Sequence[RelevanceTable | None] | None = None,
@@ -193,6 +194,8 @@ def generate(
     `prefix_cache`: scene-prefix caches kept across calls (`PrefixCache`).
     `share_prefix=False` runs each row's whole prompt on its own, `prefix_cache` unused (the cost without sharing;
     the same results).
+    `shared_attention=False` gives every sampled row its own copy of the prompt's cache instead of one copy they all
+    attend to (`shared_prefix_attention`; the cost without it, the same results).
     `forced_spans=False` writes unasked only the tokens the masks leave alone (no fixed spans): the token-by-token
     greedy decoding of `hf`, exactly.
     `prompt_embeds`: per prompt, None or a float tensor [prompt tokens, hidden size] added to the model's input
@@ -242,7 +245,8 @@ def generate(
                 return _FastDecoder(model, tokenizer, stops=stops, pad=pad, device=device, greedy=greedy,
                                     temperature=temperature, top_p=top_p, max_new_tokens=max_new_tokens,
                                     follow_format=follow_format, prefix_cache=prefix_cache,
-                                    share_prefix=share_prefix, forced_spans=forced_spans, seed=seed).run(
+                                    share_prefix=share_prefix, shared_attention=shared_attention,
+                                    forced_spans=forced_spans, seed=seed).run(
                     prompt_list, prefix_list, names_list, deltas, num_samples=num_samples, batch_size=batch_size,
                     relevance=tables)
             return _generate_hf(model, tokenizer, prompt_list, prefix_list, names_list, stops=stops, pad=pad,
@@ -407,7 +411,8 @@ class _FastDecoder:
 
     def __init__(self, model: Any, tokenizer: Any, *, stops: list[int], pad: int, device: torch.device, greedy: bool,
                  temperature: float, top_p: float, max_new_tokens: int, follow_format: bool,
-                 prefix_cache: PrefixCache | None, share_prefix: bool, forced_spans: bool, seed: int) -> None:
+                 prefix_cache: PrefixCache | None, share_prefix: bool, forced_spans: bool, seed: int,
+                 shared_attention: bool = True) -> None:
         self.model, self.tokenizer, self.stops, self.pad, self.device = model, tokenizer, stops, pad, device
         self.stop_set = set(stops)
         self.greedy, self.temperature, self.top_p, self.max_new_tokens = greedy, temperature, top_p, max_new_tokens
@@ -415,7 +420,7 @@ class _FastDecoder:
                                                                                share_prefix, seed)
         self.forced_spans = forced_spans
         #: Rows that share one prompt attend to one copy of its cache (`shared_prefix_attention`).
-        self.shared_kv = share_prefix
+        self.shared_kv = share_prefix and shared_attention
         self._spans: dict[tuple[str, str, tuple[str, ...]], list[int]] = {}  # rows of a group meet the same texts
         params = inspect.signature(model.forward).parameters
         self.cache_kw = "cache" if "cache" in params else "past_key_values"
