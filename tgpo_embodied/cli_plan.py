@@ -86,7 +86,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def choice_line(choice: dict[str, Any]) -> str:
-    """How a learned policy chose its answer among sampled ones, in one line."""
+    """How a learned policy chose its answer among sampled ones (or which goals the goal reader read), in one
+    line."""
+    if "goals" in choice:
+        read = ", ".join(f"{g} {p:.2f}" for g, p in zip(choice["goals"], choice["probabilities"], strict=True))
+        reach = "" if choice["goals_feasible"] else "; the planner cannot reach them all"
+        return f"(the goals it read, with their probabilities: {read}{reach})"
     if not choice["feasible"]:
         return f"(none of its {choice['candidates']} answers is feasible: it gives its greedy answer)"
     which = "its greedy answer" if choice["chosen"] == 0 else f"sampled answer {choice['chosen']}"
@@ -103,9 +108,9 @@ def add_plan_parser(sub: Any) -> None:
                     "(whatever the verdict), 2 on unusable input.")
     p.add_argument("--scene", required=True, help="scene graph JSON file")
     p.add_argument("--instruction", required=True, help="the instruction, in quotes")
-    p.add_argument("--policy", default=None, metavar="PATH|reference",
-                   help=f"a policy checkpoint directory, or 'reference' (the oracle; needs --goal); default "
-                        f"{DEFAULT_CHECKPOINT} when it exists")
+    p.add_argument("--policy", default=None, metavar="PATH|decoder|reference",
+                   help=f"a policy checkpoint directory, 'decoder' (the shipped trace-writing model), or 'reference' "
+                        f"(the oracle; needs --goal); default {DEFAULT_CHECKPOINT} (the goal reader) when it exists")
     p.add_argument("--goal", help="goal specification JSON (only for --policy reference)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the report")
     p.add_argument("--seed", type=int, default=0, help="request seed (sampling policies; default 0)")

@@ -66,6 +66,36 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_train_reader(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from tgpo_embodied.task import TaskError, load_tasks
+    from tgpo_embodied.training.goal_reader_training import ReaderTrainConfig, train_goal_reader
+
+    data = Path(args.data) / "train.jsonl" if Path(args.data).is_dir() else Path(args.data)
+    if not data.is_file():
+        raise UsageError(f"--data {args.data}: no train.jsonl there (build one with 'tgpo data build')")
+    out = prepare_out_dir(args.out)
+    if not args.resume and any(out.glob("checkpoint-*")):
+        raise UsageError(f"{out} already holds a goal-reader run: pass --resume to continue it, or another --out")
+    try:
+        tasks = load_tasks(data)
+    except TaskError as err:
+        raise UsageError(str(err)) from None
+    config = ReaderTrainConfig(steps=args.steps, batch_tasks=args.batch_tasks, seed=args.seed)
+
+    def progress(step: int, total: int, loss: float) -> None:
+        if not args.quiet and (step % 10 == 0 or step == total):
+            print(f"step {step}/{total}  loss {loss:.4f}", flush=True)
+
+    print(f"training the goal reader on {len(tasks)} tasks of {data} for {config.steps} steps "
+          f"({config.batch_tasks} tasks a step)", flush=True)
+    final = train_goal_reader(tasks, out, config, resume=args.resume, progress=progress,
+                              command=" ".join(["tgpo", *sys.argv[1:]]), data=str(data))
+    print(f"policy  {final}  (use it with --policy {final})\nlog     {out / 'log.jsonl'}")
+    return EXIT_OK
+
+
 RL_HELP = {
     "grpo": "GRPO: group-relative advantages over the free rollouts (the paper's baseline)",
     "reinforce-pp": "Reinforce++: KL-penalised token returns, normalised over the global batch",
@@ -95,6 +125,20 @@ def add_train_parser(sub: Any) -> None:
                         "schedule of the whole run (--max-steps shortens the schedule instead); --resume continues")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_train_sft)
+    g = t_sub.add_parser(
+        "reader", help="the goal reader: a MiniLM scorer of a house's entities and goals against the instruction",
+        description="Train the goal reader (policy/goal_reader.py): all-MiniLM-L6-v2 with a LoRA adapter learns "
+                    "which entities and goal literals of the house an instruction asks for, from the training "
+                    "tasks' goals. Writes OUT/checkpoint-N/ every 50 steps (resumable), OUT/final/ (adapter, heads "
+                    "and card; use it with --policy OUT/final) and OUT/log.jsonl.")
+    g.add_argument("--data", required=True, help="data folder with train.jsonl, or a task file")
+    g.add_argument("--out", required=True, help="output folder")
+    g.add_argument("--steps", type=positive_int, default=1000, metavar="N", help="optimiser steps (default 1000)")
+    g.add_argument("--batch-tasks", type=positive_int, default=6, metavar="N", help="tasks per step (default 6)")
+    g.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    g.add_argument("--resume", action="store_true", help="continue from the last checkpoint in OUT")
+    g.add_argument("--quiet", action="store_true", help="no progress lines")
+    g.set_defaults(func=cmd_train_reader)
     for method, summary in RL_HELP.items():
         r = t_sub.add_parser(
             method, help=summary,
@@ -115,4 +159,4 @@ def add_train_parser(sub: Any) -> None:
         r.set_defaults(func=cmd_train_rl)
 
 
-__all__ = ["add_train_parser", "cmd_train_rl", "cmd_train_sft"]
+__all__ = ["add_train_parser", "cmd_train_reader", "cmd_train_rl", "cmd_train_sft"]
