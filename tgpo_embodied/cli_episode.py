@@ -314,7 +314,7 @@ def add_episode_parser(sub: Any) -> None:
                    help="task file (.json or .jsonl in the task format), behavior:ACTIVITY or recombined:N "
                         f"(default: {DEFAULT_TASK.relative_to(REPO)})")
     e.add_argument("--task-id", help="the task's id within a file of several")
-    e.add_argument("--policy", default="reference", metavar="PATH|default|reference",
+    e.add_argument("--policy", default="reference", metavar="PATH|default|decoder|reference",
                    help=policy_help(default="reference"))
     e.add_argument("--max-new-tokens", type=positive_int, default=768, metavar="N",
                    help="decoding budget of a learned policy, >= 1 (default 768)")

@@ -244,10 +244,10 @@ def run_fingerprint(args: argparse.Namespace, sources: Sequence[TaskSource]) -> 
 def policy_fingerprint(spec: str | None) -> dict[str, Any]:
     """The `--policy` value and, for a checkpoint directory, a hash of its files (retrained weights in the same
     folder are another run)."""
-    from tgpo_embodied.policy.choice import default_checkpoint
+    from tgpo_embodied.policy.choice import DECODER_CHECKPOINT, default_checkpoint
 
     name = spec or "default"
-    path = default_checkpoint() if name == "default" else Path(name)
+    path = {"default": default_checkpoint(), "decoder": default_checkpoint(DECODER_CHECKPOINT)}.get(name, Path(name))
     if name in ("reference", "random") or path is None or not path.is_dir():
         return {"spec": name}
     return {"spec": name, "checkpoint_sha256": checkpoint_sha256(path)}
@@ -488,7 +488,7 @@ def add_eval_parser(sub: Any) -> None:
                     "action. Records are appended as they are made; the same command again resumes an "
                     "interrupted run. Unusable tasks are skipped and listed (--strict: an error). Exit 0 when it "
                     "ran, 2 on unusable input, 130 when interrupted.")
-    e.add_argument("--policy", default="default", metavar="PATH|default|reference|random",
+    e.add_argument("--policy", default="default", metavar="PATH|default|decoder|reference|random",
                    help=policy_help(allow_random=True, default="default"))
     e.add_argument("--max-new-tokens", type=positive_int, default=768, help="decoding budget of a learned policy")
     e.add_argument("--free-names", action="store_true",

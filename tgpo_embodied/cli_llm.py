@@ -11,16 +11,17 @@ from tgpo_embodied.cli_base import EXIT_OK, UsageError, non_negative_int
 
 def cmd_llm_serve(args: argparse.Namespace) -> int:
     from tgpo_embodied.llm.server import ChatServer, TransformersBackend
-    from tgpo_embodied.policy.choice import default_checkpoint
+    from tgpo_embodied.policy.choice import DECODER_CHECKPOINT, default_checkpoint
     from tgpo_embodied.policy.models import ModelUnavailable
 
     if args.port > 65535:   # said before the model loads
         raise UsageError(f"--port {args.port}: must be at most 65535")
     spec = args.model
     if spec == "default":
-        path = default_checkpoint()
+        path = default_checkpoint(DECODER_CHECKPOINT)   # a chat server serves a decoder, not the goal reader
         if path is None:
-            raise UsageError("the shipped checkpoint is not here: run from the repository root or pass --model PATH")
+            raise UsageError(f"the shipped decoder {DECODER_CHECKPOINT} is not here: run from the repository root "
+                             "or pass --model PATH")
         spec = str(path)
     print(f"loading {spec} ...", file=sys.stderr, flush=True)
     try:

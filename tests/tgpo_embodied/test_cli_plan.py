@@ -80,7 +80,7 @@ def test_default_policy_is_the_shipped_checkpoint_or_a_clear_error(capsys, monke
         pytest.skip("a checkpoint ships: the default resolves")
     assert main(["plan", "--scene", SCENE, "--instruction", "x"]) == 2
     err = capsys.readouterr().err
-    assert "tgpo train sft" in err and "--policy reference" in err
+    assert "tgpo train reader" in err and "--policy reference" in err
 
 
 def test_a_directory_that_is_not_a_checkpoint_exits_2(tmp_path, capsys):

@@ -7,7 +7,14 @@ from pathlib import Path
 import pytest
 
 from planner.verifier import Verifier
-from tgpo_embodied.policy.choice import DEFAULT_CHECKPOINT, PolicyChoiceError, default_checkpoint, make_policy
+from tgpo_embodied.policy.choice import (
+    DECODER_CHECKPOINT,
+    DEFAULT_CHECKPOINT,
+    PolicyChoiceError,
+    default_checkpoint,
+    make_policy,
+)
+from tgpo_embodied.policy.goal_reader import GoalReaderPolicy
 from tgpo_embodied.policy.learned import LearnedPolicy
 from tgpo_embodied.policy.random_policy import RandomPolicy
 from tgpo_embodied.policy.reference import ReferencePolicy
@@ -23,14 +30,16 @@ def test_default_is_the_shipped_checkpoint_or_a_clear_error(verifier, monkeypatc
     monkeypatch.chdir(tmp_path)
     with monkeypatch.context() as patch:  # a checkout without it (a sparse clone, a wheel)
         patch.setattr("tgpo_embodied.policy.choice.default_checkpoint", lambda: None)
-        with pytest.raises(PolicyChoiceError, match="tgpo train sft"):
+        with pytest.raises(PolicyChoiceError, match="tgpo train reader"):
             make_policy("default", verifier)
     path = default_checkpoint()
     if path is None:
         pytest.skip("no shipped checkpoint in this checkout")
     assert path.parts[-2:] == DEFAULT_CHECKPOINT.parts
     policy = make_policy("default", verifier)
-    assert isinstance(policy, LearnedPolicy) and not policy.is_oracle and policy.path == path
+    assert isinstance(policy, GoalReaderPolicy) and not policy.is_oracle and policy.folder == path
+    decoder = make_policy("decoder", verifier)    # the shipped trace-writing model, by name
+    assert isinstance(decoder, LearnedPolicy) and decoder.path == default_checkpoint(DECODER_CHECKPOINT)
 
 
 def test_a_trained_checkpoint_directory_is_a_learned_policy_that_knows_its_path(verifier, tmp_path):

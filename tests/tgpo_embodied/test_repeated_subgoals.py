@@ -136,5 +136,5 @@ def test_tgpo_eval_keep_repeats_turns_the_rule_off(verifier):
     assert args.keep_repeats
     if default_checkpoint() is None:
         pytest.skip("no shipped checkpoint in this checkout")
-    assert make_policy("default", verifier).drop_repeats
-    assert not make_policy("default", verifier, keep_repeats=True).drop_repeats
+    assert make_policy("decoder", verifier).drop_repeats
+    assert not make_policy("decoder", verifier, keep_repeats=True).drop_repeats

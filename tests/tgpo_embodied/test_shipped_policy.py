@@ -1,5 +1,5 @@
-"""The shipped default policy checkpoints/tgpo-tiny-prior (the tiny model with the MiniLM language prior): what ships,
-and that it plans real tasks end to end."""
+"""The shipped decoder checkpoints/tgpo-tiny-prior (the tiny model with the MiniLM language prior, `--policy decoder`):
+what ships, and that it plans real tasks end to end. The default policy, the goal reader, has test_shipped_reader.py."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from planner.verifier import Verifier
 from tgpo_embodied.cli import main
 from tgpo_embodied.demo_tasks import demo_tasks
 from tgpo_embodied.policy import PolicyRequest
-from tgpo_embodied.policy.choice import default_checkpoint, make_policy
+from tgpo_embodied.policy.choice import DECODER_CHECKPOINT, default_checkpoint, make_policy
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "checkpoints" / "tgpo-tiny-prior"
@@ -31,11 +31,11 @@ def verifier():
 
 @pytest.fixture(scope="module")
 def policy(verifier):
-    return make_policy(None, verifier)
+    return make_policy("decoder", verifier)
 
 
 def test_what_ships_is_small_safetensors_with_a_card_that_says_how_it_was_made_and_measured():
-    assert default_checkpoint() is not None
+    assert default_checkpoint(DECODER_CHECKPOINT) is not None
     files = {p.name: p.stat().st_size for p in SHIPPED.iterdir() if p.is_file()}
     assert "model.safetensors" in files and "tokenizer.json" in files and "config.json" in files
     assert not [n for n in files if n.endswith((".bin", ".pt", ".pth", ".pkl", ".ckpt"))]
@@ -63,18 +63,19 @@ def test_the_shipped_policy_plans_a_fixture_task(policy, verifier, tgpo_demo_dir
 
 def test_tgpo_episode_runs_the_shipped_policy(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["episode", "--policy", "default", "--no-record", "--out", str(out)]) == 0
+    assert main(["episode", "--policy", "decoder", "--no-record", "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    assert "loading the policy (default)" in err        # the seconds of loading torch and the weights are shown
+    assert "loading the policy (decoder)" in err        # the seconds of loading torch and the weights are shown
     assert "Loading weights" not in err                  # transformers' own bar is not
     report = json.loads((out / "report.json").read_text())
     assert report["policy"] == "tgpo-tiny-prior" and report["oracle"] is False
     assert parse_policy_output(report["policy_output"]).ok
 
 
-def test_tgpo_eval_evaluates_the_shipped_policy_by_default(tmp_path):
+def test_tgpo_eval_evaluates_the_shipped_decoder_by_name(tmp_path):
     out = tmp_path / "eval"
-    assert main(["eval", "--tasks", str(ROOT / "examples" / "coffee_task.json"), "--out", str(out)]) == 0
+    assert main(["eval", "--policy", "decoder", "--tasks", str(ROOT / "examples" / "coffee_task.json"),
+                 "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["policy"] == "tgpo-tiny-prior" and summary["oracle"] is False
     record = json.loads((out / "records.jsonl").read_text().splitlines()[0])

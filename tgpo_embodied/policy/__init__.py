@@ -2,7 +2,9 @@
 
 - `interface`: the request, the `SubgoalPolicy` protocol and `Proposal` (re-exported here);
 - `reference`: the oracle that reads the goal specification; `random_policy`: the lower bound;
-- `learned`: a causal-LM checkpoint as a policy; `prompt` (and `mentions`) the text it reads; `models` its
+- `goal_reader`: the default policy, which scores the goals a house offers (`goal_candidates`) against the
+  instruction with a MiniLM + LoRA scorer (`goal_scorer`) and lets the reference decomposition write the steps;
+- `learned`: a causal-LM checkpoint (the decoder) as a policy; `prompt` (and `mentions`) the text it reads; `models` its
   tiers, tokenizer and safetensors checkpoints; `generation` decoding, with `format_constraint` (the output
   layout) and `name_constraint` (scene names only) as token masks, `relevance` the encoder's opinion of the types;
   `repeated_subgoals` its answer without looping subgoals; `candidate_choice` its answer chosen among sampled

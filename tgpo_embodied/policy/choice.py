@@ -1,10 +1,13 @@
 """Which subgoal policy a command runs: the one place `tgpo episode`, `plan` and `eval` turn `--policy` into a
 policy object.
 
-- `default` (and no `--policy` for `tgpo plan` and `tgpo eval`): the shipped learned checkpoint
-  `checkpoints/tgpo-tiny-prior` (the tiny model with the MiniLM language prior), a clear error where it is
-  missing. `tgpo episode` defaults to `reference` while the shipped policy does not complete the example task
+- `default` (and no `--policy` for `tgpo plan` and `tgpo eval`): the shipped goal reader
+  `checkpoints/goal-reader` (MiniLM with a LoRA adapter scoring the house's goals, `goal_reader.py`), chosen
+  over the decoder policies by measurement (docs/learned-policy.md), a clear error where it is missing.
+  `tgpo episode` defaults to `reference` while the shipped policy does not complete the example task
   (README, "The learned policy");
+- `decoder`: the shipped trace-writing decoder `checkpoints/tgpo-tiny-prior` (the tiny model with the MiniLM
+  language prior, what SFT and RL train);
 - `reference`: the oracle, which reads the task's goal specification (an upper bound, not a learned policy);
 - `random`: the lower bound (`random_policy.RandomPolicy`), where a command allows it;
 - `openai:MODEL`: a chat model behind an OpenAI-compatible endpoint (`llm_policy.LLMPolicy`; `--llm-url`);
@@ -18,8 +21,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-DEFAULT_CHECKPOINT = Path("checkpoints") / "tgpo-tiny-prior"
-NAMED_POLICIES = ("default", "reference", "random")
+DEFAULT_CHECKPOINT = Path("checkpoints") / "goal-reader"
+#: The shipped decoder policy (`--policy decoder`; `tgpo llm serve --model default` serves it).
+DECODER_CHECKPOINT = Path("checkpoints") / "tgpo-tiny-prior"
+NAMED_POLICIES = ("default", "reference", "decoder", "random")
+#: The files that mark a checkpoint folder as a decoder (a causal LM) or a goal reader.
+CHECKPOINT_MARKERS = ("config.json", "goal_reader.json")
 #: The encoder relevance weight of a learned policy in the commands (`tgpo eval/plan/episode --relevance-weight`,
 #: `relevance.py`), selected on the real-scene development set (`tgpo eval --tasks real-dev`; weights 0 to 40 in
 #: "A second opinion on names" of docs/learned-policy.md), never on the test splits or the 71 evaluation tasks.
@@ -49,19 +56,21 @@ class PolicyChoiceError(ValueError):
     """A `--policy` value that names no usable policy; the message says what exists."""
 
 
-def default_checkpoint() -> Path | None:
-    """The shipped checkpoint: ./checkpoints/tgpo-tiny-prior, else the one in the source tree, else None."""
+def default_checkpoint(which: Path = DEFAULT_CHECKPOINT) -> Path | None:
+    """A shipped checkpoint (the default policy unless `which` says another): ./checkpoints/..., else the one
+    in the source tree, else None."""
     for root in (Path.cwd(), Path(__file__).resolve().parents[2]):
-        path = root / DEFAULT_CHECKPOINT
-        if (path / "config.json").is_file():
+        path = root / which
+        if any((path / marker).is_file() for marker in CHECKPOINT_MARKERS):
             return path
     return None
 
 
 def policy_help(allow_random: bool = False, *, default: str = "reference") -> str:
     extra = ", 'random' (lower bound)" if allow_random else ""
-    return (f"subgoal policy: 'default' (the shipped learned policy {DEFAULT_CHECKPOINT}), 'reference' (the "
-            f"oracle: reads the goal), a checkpoint directory{extra}; default: {default}")
+    return (f"subgoal policy: 'default' (the shipped learned policy, the goal reader {DEFAULT_CHECKPOINT}), "
+            f"'decoder' (the shipped trace-writing model {DECODER_CHECKPOINT}), 'reference' (the oracle: reads the "
+            f"goal), a checkpoint directory{extra}; default: {default}")
 
 
 def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, max_new_tokens: int = 768,
@@ -88,18 +97,34 @@ def make_policy(spec: str | None, verifier: Any, *, allow_random: bool = False, 
         return RandomPolicy()
     if spec is not None and spec.startswith("openai:"):
         return _llm_policy(spec, llm or LLMSettings())
+    if spec == "decoder":
+        found = default_checkpoint(DECODER_CHECKPOINT)
+        if found is None:
+            raise PolicyChoiceError(f"the shipped decoder {DECODER_CHECKPOINT} is not here: run from the repository "
+                                    "root or pass a checkpoint directory")
+        spec = str(found)
     if spec in (None, "default"):
         path = default_checkpoint()
         if path is None:
             raise PolicyChoiceError(f"the shipped policy {DEFAULT_CHECKPOINT} is not here: run from the repository "
-                                    "root, train one with 'tgpo train sft --config configs/sft_tiny_cpu.yaml --out "
-                                    "runs/sft-tiny' and pass --policy runs/sft-tiny/final, or use --policy reference")
+                                    "root, train one with 'tgpo train reader --data data --out runs/reader' and pass "
+                                    "--policy runs/reader/final, or use --policy reference")
         target: str | Path = path
     else:
         target = spec
         if not Path(spec).is_dir() and ("/" in spec or spec.startswith(".")):
             raise PolicyChoiceError(f"--policy {spec}: not a checkpoint directory (or one of "
-                                    f"{', '.join(NAMED_POLICIES[:2 + allow_random])})")
+                                    f"{', '.join(n for n in NAMED_POLICIES if n != 'random' or allow_random)})")
+    from tgpo_embodied.policy.goal_scorer import is_goal_reader
+
+    if is_goal_reader(target):
+        from tgpo_embodied.policy.goal_reader import GoalReaderPolicy
+        from tgpo_embodied.policy.language_prior import PriorUnavailable
+
+        try:
+            return GoalReaderPolicy(target, verifier)
+        except (OSError, ValueError, PriorUnavailable) as err:
+            raise PolicyChoiceError(f"cannot load the goal reader {target}: {err}") from None
     from tgpo_embodied.policy.learned import LearnedPolicy
     from tgpo_embodied.policy.models import ModelUnavailable
 
@@ -139,6 +164,7 @@ def _llm_policy(spec: str, settings: LLMSettings) -> Any:
         raise PolicyChoiceError(str(err)) from None
 
 
-__all__ = ["DEFAULT_CHECKPOINT", "DEFAULT_RELEVANCE_WEIGHT", "DEFAULT_SAMPLES", "DEFAULT_SAMPLE_TEMPERATURE",
+__all__ = ["CHECKPOINT_MARKERS", "DECODER_CHECKPOINT", "DEFAULT_CHECKPOINT", "DEFAULT_RELEVANCE_WEIGHT",
+           "DEFAULT_SAMPLES", "DEFAULT_SAMPLE_TEMPERATURE",
            "NAMED_POLICIES", "LLMSettings", "PolicyChoiceError",
            "default_checkpoint", "make_policy", "policy_help"]
