@@ -80,6 +80,17 @@ def scene_info(graph: SceneGraph) -> SceneInfo:
     return info
 
 
+def room_of_entity(name: str, parent_of: dict[str, tuple[str, str]], types: dict[str, str]) -> str:
+    """The room an entity is in, following its parent links up (at most 20); "" when none is a room."""
+    seen = 0
+    while name in parent_of and seen < 20:
+        name = parent_of[name][0]
+        seen += 1
+        if types.get(name) == "room":
+            return name
+    return name if types.get(name) == "room" else ""
+
+
 def _analyse(g: SceneGraph) -> SceneInfo:
     types = object_types(g)
     atoms = state_from_scene(g).atoms
@@ -88,16 +99,7 @@ def _analyse(g: SceneGraph) -> SceneInfo:
         kind[entity.name] = W.type_of(entity.name, getattr(entity, "type", None))
     parent_of: dict[str, tuple[str, str]] = {lk.child: (lk.parent, lk.kind) for lk in g.links}
 
-    def room(name: str) -> str:
-        seen = 0
-        while name in parent_of and seen < 20:
-            name = parent_of[name][0]
-            seen += 1
-            if types.get(name) == "room":
-                return name
-        return name if types.get(name) == "room" else ""
-
-    room_of = {n: room(n) for n in types}
+    room_of = {n: room_of_entity(n, parent_of, types) for n in types}
     agent = g.agents[0].name if g.agents else None
     person = g.persons[0].name if g.persons else None
     person_room = None

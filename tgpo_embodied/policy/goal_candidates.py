@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from planner.atoms import Literal
 from planner.state import object_types, receptacles
 from scenes.graph import SceneGraph
+from tgpo_embodied.data.scene_info import room_of_entity
 from tgpo_embodied.data.vocab import LAMPS
 from tgpo_embodied.data.wording import humanise, type_of
 from tgpo_embodied.policy.candidate_choice import goal_phrase
@@ -82,15 +83,6 @@ def scene_entities(graph: SceneGraph) -> SceneEntities:
              for _, entity in graph.iter_entities()}
     recs = receptacles(graph)
 
-    def room_of(name: str) -> str | None:
-        seen = 0
-        while name in parent and seen < 20:
-            name = parent[name][0]
-            seen += 1
-            if types.get(name) == "room":
-                return name
-        return None
-
     out = []
     for category, entity in graph.iter_entities():
         name = entity.name
@@ -100,8 +92,8 @@ def scene_entities(graph: SceneGraph) -> SceneEntities:
         support = parent.get(name)
         if support is not None and types.get(support[0]) != "room":
             phrase += f" {'in' if support[1] == 'in' else 'on'} the {words.get(support[0], support[0])}"
-        room = room_of(name)
-        if room is not None:
+        room = room_of_entity(name, parent, types)
+        if room and room != name:
             phrase += f" in the {words.get(room, room)}"
         states = tuple(sorted((k, v) for k, v in getattr(entity, "states", {}).items() if isinstance(v, bool)))
         out.append(SceneEntity(name=name, category=category, pddl_type=types[name], words=words[name],
