@@ -203,19 +203,20 @@ class StageBar:
 
 def add_relevance_option(parser: Any) -> None:
     """`--relevance-weight W`, `--samples N` and `--sample-temperature T`, the same for every command that runs a
-    learned policy."""
+    learned policy. They are decoding rules of the decoder (`--policy decoder`, a checkpoint directory); the goal
+    reader, the default, decodes nothing and has none (its help says so)."""
     from tgpo_embodied.policy.choice import DEFAULT_RELEVANCE_WEIGHT, DEFAULT_SAMPLE_TEMPERATURE, DEFAULT_SAMPLES
 
     parser.add_argument(
         "--relevance-weight", type=bounded_float(0.0, 100.0), default=DEFAULT_RELEVANCE_WEIGHT, metavar="W",
-        help="how strongly the MiniLM encoder's relevance of each scene type to the instruction steers the types a "
-             f"learned policy writes (0: the model alone; default {DEFAULT_RELEVANCE_WEIGHT:g}, chosen on the "
-             "real-scene dev set; docs/learned-policy.md)")
+        help="decoder policies only: how strongly the MiniLM encoder's relevance of each scene type to the "
+             "instruction steers the types a learned decoder writes (0: the model alone; default "
+             f"{DEFAULT_RELEVANCE_WEIGHT:g}, chosen on the real-scene dev set; docs/learned-policy.md)")
     parser.add_argument(
         "--samples", type=non_negative_int, default=DEFAULT_SAMPLES, metavar="N",
-        help="answers a learned policy samples beside its greedy one; it gives the one the planner finds feasible, "
-             "most of them agree on and, on a tie, the encoder finds closest to the instruction (0: the greedy "
-             f"answer alone; default {DEFAULT_SAMPLES}, chosen on the real-scene dev set)")
+        help="decoder policies only: answers a learned decoder samples beside its greedy one; it gives the one "
+             "the planner finds feasible, most of them agree on and, on a tie, the encoder finds closest to the "
+             f"instruction (0: the greedy answer alone; default {DEFAULT_SAMPLES}, chosen on the real-scene dev set)")
     parser.add_argument(
         "--sample-temperature", type=bounded_float(0.05, 5.0), default=DEFAULT_SAMPLE_TEMPERATURE, metavar="T",
         help=f"the temperature of those samples (default {DEFAULT_SAMPLE_TEMPERATURE:g})")
