@@ -245,17 +245,7 @@ class GoalReaderPolicy:
         scored = self.score(request.instruction, scene)
         words = {e.name: e.words for e in scene.entities}
         goals = select_goals(scored, request.instruction, words, 0.0)
-        answer, asked, kept = None, list(goals), list(goals)
-        for _ in range(MAX_DROPS + 1):
-            spec = GoalSpec(tuple(g.candidate.literal for g in kept))
-            attempt = self.reference.answer(PolicyRequest(request.instruction, request.scene, spec, request.seed))
-            if answer is None or attempt.verification.feasible:
-                answer, asked = attempt, list(kept)
-            if attempt.verification.feasible or len(kept) == 1:
-                break
-            kept = kept[:-1]          # the least likely goal goes first
-        assert answer is not None
-        kept = asked
+        answer, kept = self._first_reachable(goals, request)
         text = answer.output.to_text()
         # not the keys of an answer chosen among sampled ones (`candidate_choice.Choice`): there is one answer
         choice = {"scored_goals": len(scored), "goals_feasible": bool(answer.verification.feasible),
@@ -265,6 +255,20 @@ class GoalReaderPolicy:
 
     def propose(self, request: PolicyRequest) -> str:
         return self.propose_detailed(request).text
+
+    def _first_reachable(self, goals: list[ScoredGoal], request: PolicyRequest) -> tuple[Any, list[ScoredGoal]]:
+        """The reference decomposition of `goals` and the goals it is for, the least likely dropped while the
+        planner cannot reach them all (at most MAX_DROPS); when none is reachable, that of all of them."""
+        first = None
+        for drop in range(min(MAX_DROPS, len(goals) - 1) + 1):
+            asked = goals[:len(goals) - drop]
+            spec = GoalSpec(tuple(g.candidate.literal for g in asked))
+            answer = self.reference.answer(PolicyRequest(request.instruction, request.scene, spec, request.seed))
+            if answer.verification.feasible:
+                return answer, asked
+            first = first or (answer, asked)
+        assert first is not None
+        return first
 
 
 __all__ = ["GoalReaderPolicy", "ScoredGoal", "instruction_segments", "plural_words", "select_goals"]

@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import math
 import random
+import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
@@ -35,7 +36,7 @@ from tgpo_embodied.policy.goal_scorer import GoalScorer, phrase_text
 from tgpo_embodied.task import Task, write_json_atomic, write_text_atomic
 from tgpo_embodied.training.state_io import optimizer_from_flat, optimizer_to_flat, rng_restore, rng_snapshot
 
-_WORD = __import__("re").compile(r"[a-z]+")
+_WORD = re.compile(r"[a-z]+")
 
 
 @dataclass(frozen=True)
