@@ -15,6 +15,7 @@ saying what it is.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,8 @@ class GoalScorer(nn.Module):
         super().__init__()
         self.encoder = encoder
         self.tokenizer = tokenizer
+        #: Whether `embed` runs the encoder in bfloat16 (a loaded, frozen scorer on a CPU with native bf16).
+        self.bf16 = False
         self.scale = nn.ParameterDict({k: nn.Parameter(torch.tensor(10.0)) for k in KINDS})
         self.bias = nn.ParameterDict({k: nn.Parameter(torch.tensor(-5.0)) for k in KINDS})
 
@@ -49,7 +52,7 @@ class GoalScorer(nn.Module):
         """The pretrained encoder with a new (zero-effect) adapter: what training starts from."""
         from peft import LoraConfig, get_peft_model
 
-        tokenizer, base = _load_base()
+        tokenizer, base = load_base()
         config = LoraConfig(r=rank, lora_alpha=alpha, lora_dropout=dropout, target_modules=LORA_TARGETS)
         return cls(get_peft_model(base, config), tokenizer)
 
@@ -59,7 +62,7 @@ class GoalScorer(nn.Module):
         from peft import PeftModel
 
         folder = Path(folder)
-        tokenizer, base = _load_base()
+        tokenizer, base = load_base()
         encoder = PeftModel.from_pretrained(base, str(folder), is_trainable=trainable)
         scorer = cls(encoder, tokenizer)
         heads = load_file(str(folder / HEADS_FILE))
@@ -68,6 +71,11 @@ class GoalScorer(nn.Module):
                 scorer.scale[kind].copy_(heads[f"scale.{kind}"])
                 scorer.bias[kind].copy_(heads[f"bias.{kind}"])
         if not trainable:
+            # Frozen: fold the adapter into the base weights (one matrix product per layer instead of three,
+            # the same vectors to 1e-7) and, where the CPU computes bf16 natively, run it in bf16: about 3x
+            # faster on such a CPU, cosines unchanged to 1e-4 (`docs/learned-policy.md`).
+            scorer.encoder = scorer.encoder.merge_and_unload()
+            scorer.bf16 = native_bf16()
             scorer.eval()
             for parameter in scorer.parameters():
                 parameter.requires_grad_(False)
@@ -97,10 +105,7 @@ class GoalScorer(nn.Module):
         for start in range(0, len(order), batch_size):
             chunk = [texts[i] for i in order[start:start + batch_size]]
             batch = self.tokenizer(chunk, padding=True, truncation=True, max_length=MAX_TOKENS, return_tensors="pt")
-            states = self.encoder(**batch).last_hidden_state
-            mask = batch["attention_mask"].unsqueeze(-1).to(states.dtype)
-            pooled = (states * mask).sum(1) / mask.sum(1).clamp(min=1.0)
-            parts.append(nn.functional.normalize(pooled, dim=-1))
+            parts.append(nn.functional.normalize(mean_pooled(self.encoder, batch, self.bf16), dim=-1))
         vectors = torch.cat(parts)
         return vectors[torch.argsort(torch.tensor(order))]
 
@@ -113,12 +118,31 @@ class GoalScorer(nn.Module):
         return self.scale[kind] * (queries @ phrases.T) + self.bias[kind]
 
 
+def mean_pooled(encoder: Any, batch: Any, bf16: bool = False) -> torch.Tensor:
+    """[batch, hidden] fp32 mean of the encoder's last states over the real tokens (bf16 inside if asked)."""
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+        states = encoder(**batch).last_hidden_state.float()
+    mask = batch["attention_mask"].unsqueeze(-1).to(states.dtype)
+    return (states * mask).sum(1) / mask.sum(1).clamp(min=1.0)
+
+
+def native_bf16() -> bool:
+    """Whether this CPU computes bfloat16 matrix products natively (AVX512-BF16 or AMX), so that bf16 is faster
+    than fp32 rather than emulated and slower. `TGPO_READER_FP32=1` turns bf16 off (to compare, or to rule it out)."""
+    if os.environ.get("TGPO_READER_FP32", "") not in ("", "0"):
+        return False
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
 def phrase_text(kind: str, phrase: str) -> str:
     """The text the encoder reads for a phrase of `kind`."""
     return PREFIX[kind] + phrase
 
 
-def _load_base() -> tuple[Any, Any]:
+def load_base() -> tuple[Any, Any]:
     from transformers import AutoModel, AutoTokenizer
 
     from tgpo_embodied.policy.quiet_loading import quiet_loading
@@ -135,4 +159,5 @@ def is_goal_reader(folder: str | Path) -> bool:
     return (Path(folder) / CARD_FILE).is_file()
 
 
-__all__ = ["CARD_FILE", "KINDS", "GoalScorer", "is_goal_reader", "phrase_text"]
+__all__ = ["CARD_FILE", "KINDS", "GoalScorer", "is_goal_reader", "load_base", "mean_pooled", "native_bf16",
+           "phrase_text"]
