@@ -91,7 +91,9 @@ def choice_line(choice: dict[str, Any]) -> str:
     if "goals" in choice:
         read = ", ".join(f"{g} {p:.2f}" for g, p in zip(choice["goals"], choice["probabilities"], strict=True))
         reach = "" if choice["goals_feasible"] else "; the planner cannot reach them all"
-        return f"(the goals it read, with their probabilities: {read}{reach})"
+        restored = choice.get("restored") or []
+        tidy = f"; and, left as found: {', '.join(restored)}" if restored else ""
+        return f"(the goals it read, with their probabilities: {read}{reach}{tidy})"
     if not choice["feasible"]:
         return f"(none of its {choice['candidates']} answers is feasible: it gives its greedy answer)"
     which = "its greedy answer" if choice["chosen"] == 0 else f"sampled answer {choice['chosen']}"

@@ -75,6 +75,8 @@ def cmd_train_reader(args: argparse.Namespace) -> int:
     data = Path(args.data) / "train.jsonl" if Path(args.data).is_dir() else Path(args.data)
     if not data.is_file():
         raise UsageError(f"--data {args.data}: no train.jsonl there (build one with 'tgpo data build')")
+    if not 0.0 <= args.plain_share <= 1.0:
+        raise UsageError(f"--plain-share {args.plain_share}: a share between 0 and 1")
     out = prepare_out_dir(args.out)
     if not args.resume and any(out.glob("checkpoint-*")):
         raise UsageError(f"{out} already holds a goal-reader run: pass --resume to continue it, or another --out")
@@ -82,17 +84,22 @@ def cmd_train_reader(args: argparse.Namespace) -> int:
         tasks = load_tasks(data)
     except TaskError as err:
         raise UsageError(str(err)) from None
-    config = ReaderTrainConfig(steps=args.steps, batch_tasks=args.batch_tasks, seed=args.seed)
+    config = ReaderTrainConfig(steps=args.steps, batch_tasks=args.batch_tasks, seed=args.seed, stage=args.stage,
+                               bf16=args.bf16, plain_share=args.plain_share)
 
     def progress(step: int, total: int, loss: float) -> None:
         if not args.quiet and (step % 10 == 0 or step == total):
             print(f"step {step}/{total}  loss {loss:.4f}", flush=True)
 
-    print(f"training the goal reader on {len(tasks)} tasks of {data} for {config.steps} steps "
+    print(f"training the goal reader's {config.stage} on {len(tasks)} tasks of {data} for {config.steps} steps "
           f"({config.batch_tasks} tasks a step)", flush=True)
     final = train_goal_reader(tasks, out, config, resume=args.resume, progress=progress,
                               command=" ".join(["tgpo", *sys.argv[1:]]), data=str(data))
-    print(f"policy  {final}  (use it with --policy {final})\nlog     {out / 'log.jsonl'}")
+    if config.stage == "reranker":
+        print(f"re-ranker  {final}  (a goal reader uses it from its folder's reranker/)\nlog        "
+              f"{out / 'log.jsonl'}")
+    else:
+        print(f"policy  {final}  (use it with --policy {final})\nlog     {out / 'log.jsonl'}")
     return EXIT_OK
 
 
@@ -136,6 +143,15 @@ def add_train_parser(sub: Any) -> None:
     g.add_argument("--steps", type=positive_int, default=1000, metavar="N", help="optimiser steps (default 1000)")
     g.add_argument("--batch-tasks", type=positive_int, default=6, metavar="N", help="tasks per step (default 6)")
     g.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    g.add_argument("--stage", choices=("scorer", "reranker"), default="scorer",
+                   help="scorer: the bi-encoder of the house's entities and goals (the policy itself); reranker: "
+                        "the cross-encoder that re-scores the goals the scorer found, reading instruction and goal "
+                        "together (copy OUT/final to the reader's folder as reranker/); default scorer")
+    g.add_argument("--bf16", action="store_true",
+                   help="bfloat16 autocast where the CPU computes bf16 natively (about 2x faster steps)")
+    g.add_argument("--plain-share", type=float, default=0.0, metavar="P",
+                   help="share of tasks (of at most 3 goals) trained on a plain request for their goals instead of "
+                        "their instruction ('Can you put the bread in the refrigerator?'; default 0)")
     g.add_argument("--resume", action="store_true", help="continue from the last checkpoint in OUT")
     g.add_argument("--quiet", action="store_true", help="no progress lines")
     g.set_defaults(func=cmd_train_reader)

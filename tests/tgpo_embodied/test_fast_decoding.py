@@ -105,7 +105,7 @@ def test_greedy_fast_decoding_writes_what_model_generate_writes(tgpo_demo_dir):
     same_text = 0
     for task in _shipped_tasks(tgpo_demo_dir):
         prompt = build_prompt(task.instruction, task.scene, tok)
-        kwargs = {"max_new_tokens": 300, "scene_names": [SceneNames.of_scene(task.scene)], "follow_format": True}
+        kwargs = {"max_new_tokens": 480, "scene_names": [SceneNames.of_scene(task.scene)], "follow_format": True}
         (hf,) = generate(m, tok, prompt, engine="hf", **kwargs)
         (exact,) = generate(m, tok, prompt, forced_spans=False, **kwargs)
         (fast,) = generate(m, tok, prompt, **kwargs)

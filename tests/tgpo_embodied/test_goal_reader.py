@@ -13,9 +13,14 @@ from planner.atoms import Literal
 from planner.goals import GoalSpec
 from scenes.reader import load_scene
 from tgpo_embodied.policy.goal_candidates import GoalCandidate, literals_for, scene_entities
-from tgpo_embodied.policy.goal_reader import ScoredGoal, plural_words, select_goals
+from tgpo_embodied.policy.goal_reader import ScoredGoal, plural_words, restoring_literals, select_goals
 from tgpo_embodied.task import Task, load_tasks
-from tgpo_embodied.training.goal_reader_training import ReaderTrainConfig, goal_labels, make_example
+from tgpo_embodied.training.goal_reader_training import (
+    ReaderTrainConfig,
+    goal_labels,
+    make_example,
+    plain_request,
+)
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -129,6 +134,32 @@ def test_selection_prefers_the_instance_other_goals_name() -> None:
                                                                          "(is_filled mug_1)"]
 
 
+def test_plain_requests_say_the_goals_in_a_few_words() -> None:
+    goals = [Literal(("item_in_receptacle", "loaf_of_bread_53", "refrigerator_10"), True),
+             Literal(("is_open", "oven_4"), False)]
+    seen = {plain_request(goals, random.Random(seed)) for seed in range(40)}
+    assert all(t and ("refrigerator" in t and ("close the oven" in t or "Close the oven" in t)) for t in seen)
+    assert any("loaf of bread" in t for t in seen) and any("the bread" in t for t in seen)   # head noun half the time
+    assert all(t[0].isupper() and t[-1] in ".?!" for t in seen)
+    assert plain_request(goals * 2, random.Random(0)) is None                                # too many for a request
+    assert plain_request([Literal(("holding", "agent_0", "mug_1"), True)], random.Random(0)) is None
+
+
+def test_what_a_plan_opened_or_switched_on_only_as_a_means_is_restored(scene) -> None:
+    from planner.state import state_from_scene
+
+    initial = state_from_scene(scene)
+    final = initial.with_atoms(initial.atoms | {("is_open", "nightstand_11"), ("is_powered_on", "coffee_maker_13"),
+                                                ("is_powered_on", "floor_lamp_8")})
+    lamp_on = Literal(("is_powered_on", "floor_lamp_8"), True)
+    restored = restoring_literals(initial, final, [lamp_on, Literal(("is_filled", "mug_12"), True)])
+    assert restored == [Literal(("is_open", "nightstand_11"), False),
+                        Literal(("is_powered_on", "coffee_maker_13"), False)]
+    asked_open = Literal(("is_open", "nightstand_11"), True)     # asked for: left as the goal wants it
+    assert Literal(("is_open", "nightstand_11"), False) not in restoring_literals(initial, final, [asked_open])
+    assert restoring_literals(initial, initial, []) == []
+
+
 # ------------------------------------------------------------------ training and the policy (load MiniLM)
 
 @pytest.fixture(scope="module")
@@ -159,6 +190,39 @@ def test_training_lowers_the_loss_and_resumes(tmp_path: Path, example_train: lis
     with torch.no_grad():
         after = float(batch_loss(GoalScorer.load(final), examples)[0])
     assert after < before
+
+
+def test_reranker_training_lowers_its_loss_and_the_reader_uses_it(tmp_path: Path, example_train: list[Task]) -> None:
+    import shutil
+
+    import torch
+
+    from planner.verifier import Verifier
+    from tgpo_embodied.policy import PolicyRequest
+    from tgpo_embodied.policy.goal_reader import GoalReaderPolicy
+    from tgpo_embodied.policy.goal_reranker import GoalReranker
+    from tgpo_embodied.training.goal_reader_training import reranker_batch_loss, train_goal_reader
+
+    torch.manual_seed(0)
+    config = ReaderTrainConfig(steps=6, batch_tasks=4, learning_rate=2e-3, warmup_steps=1, paraphrase_share=0.0,
+                               stage="reranker")
+    examples = [e for e in (make_example(t, random.Random(1), config) for t in example_train) if e][:4]
+    with torch.no_grad():
+        before = float(reranker_batch_loss(GoalReranker.fresh(), examples)[0])
+    final = train_goal_reader(example_train, tmp_path / "rerank", config)
+    assert (final / "reranker_head.safetensors").is_file() and not list(final.rglob("*.bin"))
+    with torch.no_grad():
+        after = float(reranker_batch_loss(GoalReranker.load(final), examples)[0])
+    assert after < before
+
+    reader = train_goal_reader(example_train, tmp_path / "scorer", ReaderTrainConfig(steps=1, batch_tasks=2))
+    shutil.copytree(final, reader / "reranker")
+    with Verifier() as verifier:
+        policy = GoalReaderPolicy(reader, verifier)
+        assert policy.reranker is not None and GoalReaderPolicy(reader, verifier, reranker=False).reranker is None
+        task = example_train[0]
+        proposal = policy.propose_detailed(PolicyRequest(task.instruction, task.scene))
+        assert proposal.choice["goals"] and 0.0 < min(proposal.choice["probabilities"]) <= 1.0
 
 
 def test_policy_answers_verify(tmp_path: Path, example_train: list[Task]) -> None:

@@ -30,14 +30,17 @@ from typing import Any
 
 import torch
 
-from planner.atoms import Literal
+from planner.atoms import Literal, SymbolicState
 from planner.goals import GoalSpec
+from planner.state import state_from_scene
 from tgpo_embodied.policy.goal_candidates import (
     GoalCandidate,
     SceneEntities,
     literals_for,
     scene_entities,
 )
+from tgpo_embodied.policy.goal_reranker import SUBFOLDER as RERANKER_FOLDER
+from tgpo_embodied.policy.goal_reranker import GoalReranker, has_reranker
 from tgpo_embodied.policy.goal_scorer import GoalScorer, phrase_text
 from tgpo_embodied.policy.interface import PolicyRequest, Proposal
 
@@ -51,9 +54,20 @@ THRESHOLD = 0.5
 MAX_DROPS = 3
 #: Houses whose phrase vectors are kept.
 HOUSES_CACHED = 8
+#: States a plan may change only as a means (open the nightstand to take the book, switch the coffee maker on
+#: to fill the mug) and that the reader then asks to be undone at the end, unless the instruction asked for them.
+RESTORED_STATES = ("is_open", "is_powered_on")
 
 #: Entities kept per clause of a longer instruction, and how far below its clause's best goal a goal may be.
 PER_SEGMENT = 5
+#: With a re-ranker: the goals each segment passes to it (its most likely by the scorer), and how much of a
+#: goal's final logit is the re-ranker's (the rest the scorer's).
+RERANK_WHOLE = 24
+RERANK_PER_SEGMENT = 6
+RERANK_WEIGHT = 0.5
+#: The re-ranker reads instructions of at most this many segments (`instruction_segments`); longer ones the
+#: scorer alone reads, clause by clause.
+RERANK_MAX_SEGMENTS = 1
 #: Instructions of fewer words are read whole.
 SPLIT_FROM_WORDS = 0
 SEGMENT_MARGIN = 0.15
@@ -174,17 +188,31 @@ def _diverse_top(ranked: Sequence[tuple[str, float]], words: dict[str, str], cou
     return chosen
 
 
+def restoring_literals(initial: SymbolicState, final: SymbolicState, asked: Sequence[Literal]) -> list[Literal]:
+    """"Leave it as you found it": a closing or switching off for every RESTORED_STATES atom that the plan made
+    true though it was false at the start, on an entity no asked goal names (what a goal is about, lit or
+    opened or put into, is left as that goal needs it). A robot that opens the fridge to fetch the milk shuts it
+    again; the paper's own outputs do the same ("Fill_mug_12_at_coffee_maker_13_then_turn_it_off")."""
+    named = {arg for lit in asked for arg in lit.atom[1:]}
+    made = sorted(a for a in final.atoms - initial.atoms if a[0] in RESTORED_STATES and a[1] not in named)
+    return [Literal(atom, False) for atom in made]
+
+
 class GoalReaderPolicy:
     """The goal reader as a subgoal policy; see the module docstring. `verifier` is shared with the caller."""
 
     is_oracle = False
 
     def __init__(self, folder: str | Path, verifier: Any, *, threshold: float = THRESHOLD,
-                 top_entities: int = TOP_ENTITIES) -> None:
+                 top_entities: int = TOP_ENTITIES, reranker: str | Path | bool | None = True) -> None:
+        """`reranker`: True uses the folder's `reranker/` when there is one, False none, a path that one."""
         from tgpo_embodied.policy.reference import ReferencePolicy
 
         self.folder = Path(folder)
         self.scorer = GoalScorer.load(self.folder)
+        if reranker is True:
+            reranker = self.folder / RERANKER_FOLDER if has_reranker(self.folder) else None
+        self.reranker = GoalReranker.load(reranker) if reranker else None
         self.verifier = verifier
         self.reference = ReferencePolicy(verifier)
         self.threshold = threshold
@@ -222,6 +250,8 @@ class GoalReaderPolicy:
             entity_p = torch.sigmoid(self.scorer.logit_matrix(queries, entity_vectors, "entity"))   # [S, E]
         names = [e.name for e in scene.entities]
         pooled: dict[str, ScoredGoal] = {}
+        passed: dict[str, tuple[GoalCandidate, float]] = {}    # for the re-ranker: candidate, scorer logit
+        rerank = self.reranker is not None and len(segments) <= RERANK_MAX_SEGMENTS
         for i in range(len(segments)):
             ranked = sorted(zip(names, entity_p[i].tolist(), strict=True), key=lambda x: -x[1])
             chosen = _diverse_top(ranked, words, self.top_entities if i == 0 else PER_SEGMENT)
@@ -230,14 +260,36 @@ class GoalReaderPolicy:
                 continue
             with torch.inference_mode():
                 goal_vectors = self._vectors(key, [phrase_text("goal", c.phrase) for c in candidates])
-                goal_p = torch.sigmoid(self.scorer.logits(queries[i], goal_vectors, "goal")).tolist()
+                goal_logits = self.scorer.logits(queries[i], goal_vectors, "goal").tolist()
+            if rerank:
+                ranked_goals = sorted(zip(candidates, goal_logits, strict=True), key=lambda x: -x[1])
+                for candidate, logit in ranked_goals[:RERANK_WHOLE if i == 0 else RERANK_PER_SEGMENT]:
+                    if candidate.text not in passed or passed[candidate.text][1] < logit:
+                        passed[candidate.text] = (candidate, logit)
+                continue
+            goal_p = torch.sigmoid(torch.tensor(goal_logits)).tolist()
             best = max(goal_p)
             for candidate, p in zip(candidates, goal_p, strict=True):
                 # the whole instruction keeps what reaches the threshold; a clause only its best few
                 keep = (p >= self.threshold and (i == 0 or p >= best - SEGMENT_MARGIN)) or (i == 0 and p == best)
                 if keep and (candidate.text not in pooled or pooled[candidate.text].probability < p):
                     pooled[candidate.text] = ScoredGoal(candidate, p)
+        if rerank:
+            return self._reranked(instruction, list(passed.values()))
         return list(pooled.values())
+
+    def _reranked(self, instruction: str, passed: list[tuple[GoalCandidate, float]]) -> list[ScoredGoal]:
+        """The goals the segments passed that reach the threshold (the best one always), each scored by the
+        re-ranker reading it with the whole instruction (mixed with the scorer's logit by RERANK_WEIGHT)."""
+        if not passed:
+            return []
+        phrases = [phrase_text("goal", c.phrase) for c, _ in passed]
+        with torch.inference_mode():
+            cross = self.reranker.logits([instruction] * len(phrases), phrases)
+        scorer = torch.tensor([logit for _, logit in passed])
+        p = torch.sigmoid(RERANK_WEIGHT * cross + (1 - RERANK_WEIGHT) * scorer).tolist()
+        best = max(p)
+        return [ScoredGoal(c, q) for (c, _), q in zip(passed, p, strict=True) if q >= self.threshold or q == best]
 
     # ---------------------------------------------------------------- answering
     def propose_detailed(self, request: PolicyRequest) -> Proposal:
@@ -246,11 +298,13 @@ class GoalReaderPolicy:
         words = {e.name: e.words for e in scene.entities}
         goals = select_goals(scored, request.instruction, words, 0.0)
         answer, kept = self._first_reachable(goals, request)
+        answer, restored = self._restored(answer, kept, request)
         text = answer.output.to_text()
         # not the keys of an answer chosen among sampled ones (`candidate_choice.Choice`): there is one answer
         choice = {"scored_goals": len(scored), "goals_feasible": bool(answer.verification.feasible),
                   "goals": [g.candidate.text for g in kept],
-                  "probabilities": [round(g.probability, 3) for g in kept]}
+                  "probabilities": [round(g.probability, 3) for g in kept],
+                  "restored": [str(lit) for lit in restored]}
         return Proposal(text, text, choice=choice)
 
     def propose(self, request: PolicyRequest) -> str:
@@ -270,5 +324,20 @@ class GoalReaderPolicy:
         assert first is not None
         return first
 
+    def _restored(self, answer: Any, kept: list[ScoredGoal], request: PolicyRequest) -> tuple[Any, list[Literal]]:
+        """The answer with `restoring_literals` added as its last goals, when it is feasible, changes something
+        only as a means and stays feasible with them; else the answer as it was (and no restoring)."""
+        final = answer.verification.final_state
+        if not answer.verification.feasible or final is None:
+            return answer, []
+        asked = [g.candidate.literal for g in kept]
+        restore = restoring_literals(state_from_scene(request.scene, self.verifier.domain), final, asked)
+        if not restore:
+            return answer, []
+        spec = GoalSpec(tuple(asked + restore))
+        tidy = self.reference.answer(PolicyRequest(request.instruction, request.scene, spec, request.seed))
+        return (tidy, restore) if tidy.verification.feasible else (answer, [])
 
-__all__ = ["GoalReaderPolicy", "ScoredGoal", "instruction_segments", "plural_words", "select_goals"]
+
+__all__ = ["GoalReaderPolicy", "ScoredGoal", "instruction_segments", "plural_words", "restoring_literals",
+           "select_goals"]

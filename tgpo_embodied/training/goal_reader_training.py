@@ -32,7 +32,8 @@ from planner.atoms import Literal
 from planner.goals import AllOf, AnyOf, Condition
 from planner.policy_output import parse_policy_output
 from tgpo_embodied.policy.goal_candidates import SceneEntities, literal_entities, literals_for, scene_entities
-from tgpo_embodied.policy.goal_scorer import GoalScorer, phrase_text
+from tgpo_embodied.policy.goal_reranker import GoalReranker
+from tgpo_embodied.policy.goal_scorer import GoalScorer, native_bf16, phrase_text
 from tgpo_embodied.task import Task, write_json_atomic, write_text_atomic
 from tgpo_embodied.training.state_io import optimizer_from_flat, optimizer_to_flat, rng_restore, rng_snapshot
 
@@ -63,6 +64,20 @@ class ReaderTrainConfig:
     save_every: int = 50
     seed: int = 0
     lora_rank: int = 16
+    #: What is trained: "scorer" (the bi-encoder of entities and goals) or "reranker" (the cross-encoder that
+    #: re-scores the goals the scorer found; `policy/goal_reranker.py`).
+    stage: str = "scorer"
+    #: Run the encoder in bfloat16 autocast where the CPU has native bf16 (about 2x faster steps; the shipped
+    #: scorer was trained without it).
+    bf16: bool = False
+    #: Share of the tasks (of at most PLAIN_MAX_GOALS goals) whose instruction is replaced by a plain request
+    #: for its goals (`plain_request`: "Put the bread in the refrigerator."), the way people give commands.
+    plain_share: float = 0.0
+
+
+#: Goals a plain request is written for at most (longer ones read as lists, not as requests).
+PLAIN_MAX_GOALS = 3
+_OPENERS = ("", "", "Please ", "Can you ", "Could you ", "I need you to ", "Go ")
 
 
 def goal_labels(task: Task) -> tuple[list[Literal], set[str]]:
@@ -134,6 +149,40 @@ def make_example(task: Task, rng: random.Random, config: ReaderTrainConfig,
     return ReaderExample(text, tuple(entity_texts), tuple(entity_labels), tuple(goal_texts), tuple(goal_labels_))
 
 
+def _short_words(words: str) -> str:
+    """How people name a thing in a hurry: its head noun ("cooking pot" -> "pot", "loaf of bread" -> "bread")."""
+    parts = words.split()
+    return parts[-1] if parts else words
+
+
+def plain_request(positives: Sequence[Literal], rng: random.Random) -> str | None:
+    """A short command for `positives` in the words of `candidate_choice.GOAL_PHRASES`, things named by their
+    type words or, half the time, by their head noun, with a random opener: "Can you put the bread in the
+    refrigerator and turn on the oven?". None for more than PLAIN_MAX_GOALS goals or a goal without a reading.
+    Why: the generated instructions name things with their places and wrap them in long sentences, and a
+    reader trained only on those under-scores the bare command a person types first (`docs/learned-policy.md`)."""
+    from tgpo_embodied.policy.candidate_choice import GOAL_PHRASES, NEGATED_GOAL_PHRASES, type_words
+
+    asked = [lit for lit in positives if lit.atom[0] != "holding"]
+    if not asked or len(asked) > PLAIN_MAX_GOALS:
+        return None
+    short = rng.random() < 0.5
+    phrases = []
+    for lit in asked:
+        template = (GOAL_PHRASES if lit.positive else NEGATED_GOAL_PHRASES).get(lit.atom[0])
+        if template is None:
+            return None
+        words = [type_words(a) for a in lit.atom[1:]]
+        phrases.append(template.format(*[_short_words(w) if short else w for w in words], "", ""))
+    body = phrases[0] if len(phrases) == 1 else ", ".join(phrases[:-1]) + " and " + phrases[-1]
+    opener = rng.choice(_OPENERS)
+    if opener == "Go " and not body.startswith(("put", "give")):
+        opener = ""
+    text = opener + body
+    text = text[0].upper() + text[1:]
+    return text + ("?" if opener.startswith(("Can", "Could")) else rng.choice((".", ".", ", please.", "!")))
+
+
 def _names_in(literal_texts: set[str], scene: SceneEntities) -> set[str]:
     index = scene.by_name()
     return {tok for t in literal_texts for tok in t.replace("(", " ").replace(")", " ").split() if tok in index}
@@ -161,11 +210,32 @@ def batch_loss(model: GoalScorer, examples: Sequence[ReaderExample]) -> tuple[to
     return loss, {"accuracy": correct / max(total, 1)}
 
 
+def reranker_batch_loss(model: GoalReranker,
+                        examples: Sequence[ReaderExample]) -> tuple[torch.Tensor, dict[str, float]]:
+    """Mean BCE over every labelled (instruction, goal phrase) pair of the batch, with the accuracy at 0.5. The
+    re-ranker reads goals only: entities are the scorer's first stage."""
+    instructions = [e.instruction for e in examples for _ in e.goal_texts]
+    phrases = [t for e in examples for t in e.goal_texts]
+    target = torch.tensor([y for e in examples for y in e.goal_labels])
+    logits = model.logits(instructions, phrases)
+    loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, target)
+    return loss, {"accuracy": float(((logits > 0).float() == target).float().mean())}
+
+
+STAGES: dict[str, tuple[Any, Callable[..., tuple[torch.Tensor, dict[str, float]]]]] = {
+    "scorer": (GoalScorer, batch_loss),
+    "reranker": (GoalReranker, reranker_batch_loss),
+}
+
+
 def train_goal_reader(tasks: Sequence[Task], out: str | Path, config: ReaderTrainConfig, *, resume: bool = False,
                       progress: Callable[[int, int, float], None] | None = None, command: str | None = None,
                       data: str | None = None) -> Path:
-    """Train and save `out/final`; checkpoints in `out/checkpoint-N`, a log in `out/log.jsonl`. `command` and
-    `data` go into every card (how it was made)."""
+    """Train `config.stage` (STAGES) and save `out/final`; checkpoints in `out/checkpoint-N`, a log in
+    `out/log.jsonl`. `command` and `data` go into every card (how it was made)."""
+    if config.stage not in STAGES:
+        raise ValueError(f"unknown goal-reader stage {config.stage!r}: one of {', '.join(STAGES)}")
+    model_class, loss_of = STAGES[config.stage]
     made = {"command": command, "data": data, "train_tasks": len(tasks)}
     from tgpo_embodied.data.lexicon import load_table
     from tgpo_embodied.training.paraphrase import paraphrase, scene_words
@@ -175,7 +245,8 @@ def train_goal_reader(tasks: Sequence[Task], out: str | Path, config: ReaderTrai
     table = load_table()
     start = 0
     last = _last_checkpoint(out) if resume else None
-    model = GoalScorer.load(last, trainable=True) if last else GoalScorer.fresh(rank=config.lora_rank)
+    model = model_class.load(last, trainable=True) if last else model_class.fresh(rank=config.lora_rank)
+    model.bf16 = config.bf16 and native_bf16()
     params = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(params, lr=config.learning_rate, weight_decay=0.01)
     rng = random.Random(config.seed)
@@ -209,12 +280,14 @@ def train_goal_reader(tasks: Sequence[Task], out: str | Path, config: ReaderTrai
             task = tasks[order.pop()]
             scene = scenes.setdefault(id(task.scene), scene_entities(task.scene))
             text = task.instruction
+            if config.plain_share and rng.random() < config.plain_share:
+                text = plain_request(goal_labels(task)[0], rng) or text
             if rng.random() < config.paraphrase_share:
                 text = paraphrase(text, table, config.paraphrase_rate, rng, scene_words(task))
             example = make_example(task, rng, config, scene, text)
             if example is not None:
                 batch.append(example)
-        loss, stats = batch_loss(model, batch)
+        loss, stats = loss_of(model, batch)
         optimizer.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(params, 1.0)
@@ -233,8 +306,8 @@ def train_goal_reader(tasks: Sequence[Task], out: str | Path, config: ReaderTrai
     return final
 
 
-def _save_checkpoint(folder: Path, model: GoalScorer, optimizer: torch.optim.Optimizer, rng: random.Random,
-                     step: int, config: ReaderTrainConfig, made: dict[str, Any]) -> None:
+def _save_checkpoint(folder: Path, model: GoalScorer | GoalReranker, optimizer: torch.optim.Optimizer,
+                     rng: random.Random, step: int, config: ReaderTrainConfig, made: dict[str, Any]) -> None:
     tmp = folder.with_name(folder.name + ".tmp")
     model.save(tmp, {"steps": step, "config": asdict(config), **made})
     tensors, meta = optimizer_to_flat(optimizer.state_dict())
@@ -260,4 +333,5 @@ def _tuple_state(state: Any) -> Any:
     return tuple(_tuple_state(x) for x in state) if isinstance(state, list) else state
 
 
-__all__ = ["ReaderExample", "ReaderTrainConfig", "batch_loss", "goal_labels", "make_example", "train_goal_reader"]
+__all__ = ["STAGES", "ReaderExample", "ReaderTrainConfig", "batch_loss", "goal_labels", "make_example",
+           "plain_request", "reranker_batch_loss", "train_goal_reader"]
