@@ -25,7 +25,13 @@ import torch
 from safetensors.torch import load_file, save_file
 from torch import nn
 
-from tgpo_embodied.policy.goal_scorer import LORA_TARGETS, load_base, mean_pooled, native_bf16
+from tgpo_embodied.policy.goal_scorer import (
+    freeze_for_answering,
+    fresh_adapter,
+    load_adapter,
+    mean_pooled,
+    save_adapter,
+)
 from tgpo_embodied.policy.language_prior import PRIOR_ENCODER
 
 CARD_FILE = "goal_reranker.json"
@@ -50,39 +56,22 @@ class GoalReranker(nn.Module):
     @classmethod
     def fresh(cls, rank: int = 16, alpha: int = 32, dropout: float = 0.05) -> GoalReranker:
         """The pretrained encoder with a new adapter and head: what training starts from."""
-        from peft import LoraConfig, get_peft_model
-
-        tokenizer, base = load_base()
-        config = LoraConfig(r=rank, lora_alpha=alpha, lora_dropout=dropout, target_modules=LORA_TARGETS)
-        return cls(get_peft_model(base, config), tokenizer)
+        return cls(*fresh_adapter(rank, alpha, dropout))
 
     @classmethod
     def load(cls, folder: str | Path, *, trainable: bool = False) -> GoalReranker:
         """A saved re-ranker; frozen (adapter folded in, bf16 where native) unless `trainable`."""
-        from peft import PeftModel
-
         folder = Path(folder)
-        tokenizer, base = load_base()
-        model = cls(PeftModel.from_pretrained(base, str(folder), is_trainable=trainable), tokenizer)
+        tokenizer, encoder = load_adapter(folder, trainable)
+        model = cls(encoder, tokenizer)
         model.head.load_state_dict(load_file(str(folder / HEAD_FILE)))
         if not trainable:
-            model.encoder = model.encoder.merge_and_unload()
-            model.bf16 = native_bf16()
-            model.eval()
-            for parameter in model.parameters():
-                parameter.requires_grad_(False)
+            freeze_for_answering(model)
         return model
 
     def save(self, folder: str | Path, card: dict[str, Any]) -> None:
         """Adapter, head and card into `folder` (created); safetensors only."""
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        self.encoder.save_pretrained(str(folder), safe_serialization=True)
-        (folder / "README.md").unlink(missing_ok=True)    # peft's blank hub card; the card is CARD_FILE
-        config_path = folder / "adapter_config.json"
-        config = json.loads(config_path.read_text())
-        config["base_model_name_or_path"] = PRIOR_ENCODER
-        config_path.write_text(json.dumps(config, indent=2) + "\n")
+        folder = save_adapter(self.encoder, folder)
         save_file({k: v.detach().clone().contiguous() for k, v in self.head.state_dict().items()},
                   str(folder / HEAD_FILE))
         (folder / CARD_FILE).write_text(json.dumps({"encoder": PRIOR_ENCODER, **card}, indent=2) + "\n")

@@ -118,6 +118,47 @@ class GoalScorer(nn.Module):
         return self.scale[kind] * (queries @ phrases.T) + self.bias[kind]
 
 
+def fresh_adapter(rank: int, alpha: int, dropout: float) -> tuple[Any, Any]:
+    """(encoder with a new LoRA adapter on the installed MiniLM, its tokenizer)."""
+    from peft import LoraConfig, get_peft_model
+
+    tokenizer, base = load_base()
+    config = LoraConfig(r=rank, lora_alpha=alpha, lora_dropout=dropout, target_modules=LORA_TARGETS)
+    return get_peft_model(base, config), tokenizer
+
+
+def load_adapter(folder: Path, trainable: bool) -> tuple[Any, Any]:
+    """(tokenizer, the installed MiniLM with the LoRA adapter saved in `folder`)."""
+    from peft import PeftModel
+
+    tokenizer, base = load_base()
+    return tokenizer, PeftModel.from_pretrained(base, str(folder), is_trainable=trainable)
+
+
+def save_adapter(encoder: Any, folder: str | Path) -> Path:
+    """The adapter into `folder` (created), safetensors, its config naming the installed base; the folder."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    encoder.save_pretrained(str(folder), safe_serialization=True)
+    (folder / "README.md").unlink(missing_ok=True)    # peft's blank hub card; each model writes its own card
+    config_path = folder / "adapter_config.json"       # the base is the installed package, not this path
+    config = json.loads(config_path.read_text())
+    config["base_model_name_or_path"] = PRIOR_ENCODER
+    config_path.write_text(json.dumps(config, indent=2) + "\n")
+    return folder
+
+
+def freeze_for_answering(model: nn.Module) -> None:
+    """Frozen for answering: the adapter folded into the base weights (one matrix product per layer instead of
+    three, the same vectors to 1e-7) and, where the CPU computes bf16 natively, bf16: about 3x faster on such a
+    CPU, cosines unchanged to 1e-4 (`docs/learned-policy.md`). `model` has `encoder` and `bf16`."""
+    model.encoder = model.encoder.merge_and_unload()
+    model.bf16 = native_bf16()
+    model.eval()
+    for parameter in model.parameters():
+        parameter.requires_grad_(False)
+
+
 def mean_pooled(encoder: Any, batch: Any, bf16: bool = False) -> torch.Tensor:
     """[batch, hidden] fp32 mean of the encoder's last states over the real tokens (bf16 inside if asked)."""
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
@@ -159,5 +200,17 @@ def is_goal_reader(folder: str | Path) -> bool:
     return (Path(folder) / CARD_FILE).is_file()
 
 
-__all__ = ["CARD_FILE", "KINDS", "GoalScorer", "is_goal_reader", "load_base", "mean_pooled", "native_bf16",
-           "phrase_text"]
+__all__ = [
+    "CARD_FILE",
+    "KINDS",
+    "GoalScorer",
+    "freeze_for_answering",
+    "fresh_adapter",
+    "is_goal_reader",
+    "load_adapter",
+    "load_base",
+    "mean_pooled",
+    "native_bf16",
+    "phrase_text",
+    "save_adapter",
+]
