@@ -80,6 +80,8 @@ def cmd_train_reader(args: argparse.Namespace) -> int:
     out = prepare_out_dir(args.out)
     if not args.resume and any(out.glob("checkpoint-*")):
         raise UsageError(f"{out} already holds a goal-reader run: pass --resume to continue it, or another --out")
+    if args.resume:
+        _check_reader_stage(out, args.stage)
     try:
         tasks = load_tasks(data)
     except TaskError as err:
@@ -101,6 +103,19 @@ def cmd_train_reader(args: argparse.Namespace) -> int:
     else:
         print(f"policy  {final}  (use it with --policy {final})\nlog     {out / 'log.jsonl'}")
     return EXIT_OK
+
+
+def _check_reader_stage(out: Any, stage: str) -> None:
+    """--resume of a run of the other stage (a scorer's checkpoints resumed as a re-ranker) is a usage error."""
+    from tgpo_embodied.policy.goal_reranker import CARD_FILE as RERANKER_CARD
+    from tgpo_embodied.policy.goal_scorer import CARD_FILE as SCORER_CARD
+
+    cards = {"scorer": SCORER_CARD, "reranker": RERANKER_CARD}
+    for checkpoint in out.glob("checkpoint-*"):
+        found = [name for name, card in cards.items() if (checkpoint / card).is_file()]
+        if found and stage not in found:
+            raise UsageError(f"{out} holds a goal-reader {found[0]} run: resume it with --stage {found[0]}, or "
+                             "give another --out")
 
 
 RL_HELP = {

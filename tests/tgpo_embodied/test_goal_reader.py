@@ -246,3 +246,15 @@ def test_policy_answers_verify(tmp_path: Path, example_train: list[Task]) -> Non
             Literal(tuple(g.removeprefix("(not ").strip("()").split()), not g.startswith("(not "))
             for g in proposal.choice["goals"])))
         assert result.feasible == proposal.choice["goals_feasible"]
+
+
+def test_resuming_a_run_of_the_other_stage_is_a_usage_error(tmp_path: Path, capsys) -> None:
+    from tgpo_embodied.cli import main
+
+    (tmp_path / "run" / "checkpoint-50").mkdir(parents=True)
+    (tmp_path / "run" / "checkpoint-50" / "goal_reranker.json").write_text("{}")
+    code = main(["train", "reader", "--data", str(EXAMPLES / "coffee_task.json"), "--out", str(tmp_path / "run"),
+                 "--resume"])
+    assert code == 2 and "holds a goal-reader reranker run" in capsys.readouterr().err
+    assert main(["train", "reader", "--data", str(EXAMPLES / "coffee_task.json"), "--out", str(tmp_path / "x"),
+                 "--plain-share", "1.5"]) == 2
