@@ -134,6 +134,15 @@ def test_selection_prefers_the_instance_other_goals_name() -> None:
                                                                          "(is_filled mug_1)"]
 
 
+def test_a_type_named_in_the_plural_may_fill_more_entity_slots() -> None:
+    from tgpo_embodied.policy.goal_reader import _diverse_top
+
+    words = {f"book_{i}": "book" for i in range(6)} | {"bookshelf_9": "bookshelf"}
+    ranked = [("bookshelf_9", 0.9)] + [(f"book_{i}", 0.8 - i / 100) for i in range(6)]
+    assert _diverse_top(ranked, words, 10) == ["bookshelf_9", "book_0", "book_1", "book_2"]
+    assert len(_diverse_top(ranked, words, 10, frozenset({"book"}))) == 7
+
+
 def test_plain_requests_say_the_goals_in_a_few_words() -> None:
     goals = [Literal(("item_in_receptacle", "loaf_of_bread_53", "refrigerator_10"), True),
              Literal(("is_open", "oven_4"), False)]

@@ -50,6 +50,10 @@ TOP_ENTITIES = 10
 PER_TYPE = 3
 #: A goal is asked for when its probability reaches this (the most likely one always is).
 THRESHOLD = 0.5
+#: Entities of one type kept when the instruction names the type in the plural (`plural_words`).
+PLURAL_PER_TYPE = 6
+#: Chosen on the dev sets (session 8): plural types may fill more of the entity slots.
+PLURAL_ENTITIES = True
 #: Verifications spent dropping unreachable goals before the best answer so far is returned.
 MAX_DROPS = 3
 #: Houses whose phrase vectors are kept.
@@ -174,12 +178,14 @@ def _consistent_instances(kept: list[ScoredGoal], ranked: Sequence[ScoredGoal],
     return out
 
 
-def _diverse_top(ranked: Sequence[tuple[str, float]], words: dict[str, str], count: int) -> list[str]:
-    """The `count` most likely entities, at most PER_TYPE of one type."""
+def _diverse_top(ranked: Sequence[tuple[str, float]], words: dict[str, str], count: int,
+                 plural: frozenset[str] = frozenset()) -> list[str]:
+    """The `count` most likely entities, at most PER_TYPE of one type (PLURAL_PER_TYPE of a type the instruction
+    names in the plural: "put the books on the bookshelf" may mean six books)."""
     chosen: list[str] = []
     per_type: dict[str, int] = {}
     for name, _ in ranked:
-        if per_type.get(words[name], 0) >= PER_TYPE:
+        if per_type.get(words[name], 0) >= (PLURAL_PER_TYPE if words[name] in plural else PER_TYPE):
             continue
         chosen.append(name)
         per_type[words[name]] = per_type.get(words[name], 0) + 1
@@ -249,12 +255,13 @@ class GoalReaderPolicy:
             entity_vectors = self._vectors(key, [phrase_text("entity", e.phrase) for e in scene.entities])
             entity_p = torch.sigmoid(self.scorer.logit_matrix(queries, entity_vectors, "entity"))   # [S, E]
         names = [e.name for e in scene.entities]
+        plural = frozenset(plural_words(instruction, sorted(set(words.values())))) if PLURAL_ENTITIES else frozenset()
         pooled: dict[str, ScoredGoal] = {}
         passed: dict[str, tuple[GoalCandidate, float]] = {}    # for the re-ranker: candidate, scorer logit
         rerank = self.reranker is not None and len(segments) <= RERANK_MAX_SEGMENTS
         for i in range(len(segments)):
             ranked = sorted(zip(names, entity_p[i].tolist(), strict=True), key=lambda x: -x[1])
-            chosen = _diverse_top(ranked, words, self.top_entities if i == 0 else PER_SEGMENT)
+            chosen = _diverse_top(ranked, words, self.top_entities if i == 0 else PER_SEGMENT, plural)
             candidates = literals_for(chosen, scene)
             if not candidates:
                 continue
