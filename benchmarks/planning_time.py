@@ -16,7 +16,7 @@ at its first unsolvable subgoal, so while fewer than half the outputs are feasib
 the median over the feasible ones.
 
     python benchmarks/planning_time.py --data data [--split test_complex.jsonl|real] [--limit 50]
-                                       [--policy default] [--samples 8]
+                                       [--policy default] [--samples 8] [--fp32-baseline]
                                        [--json benchmarks/results/planning-time.json]
 """
 
@@ -136,6 +136,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     parser.add_argument("--samples", type=int, default=DEFAULT_SAMPLES,
                         help=f"sampled answers beside the greedy one (default {DEFAULT_SAMPLES}, as the commands)")
+    parser.add_argument("--fp32-baseline", action="store_true",
+                        help="also run the goal reader in fp32 (TGPO_READER_FP32=1) in the same run, the baseline of "
+                             "its bf16 encoding on a CPU with native bf16")
     parser.add_argument("--json", default=str(REPO / "benchmarks" / "results" / "planning-time.json"))
     args = parser.parse_args()
     tasks = _tasks(args)
@@ -148,6 +151,13 @@ def main() -> None:
             greedy = measure(make_policy(args.policy, verifier, samples=0), tasks, verifier)
         greedy["policy"] += " (greedy alone)"
         rows.append(greedy)
+    if args.fp32_baseline:
+        os.environ["TGPO_READER_FP32"] = "1"       # read when the reader loads
+        with Verifier() as verifier:
+            fp32 = measure(make_policy(args.policy, verifier, samples=args.samples), tasks, verifier)
+        del os.environ["TGPO_READER_FP32"]
+        fp32["policy"] += " (fp32)"
+        rows.append(fp32)
     with Verifier() as verifier:
         oracle = measure(make_policy("reference", verifier), tasks, verifier)
     rows.append(oracle)
@@ -167,6 +177,8 @@ def main() -> None:
     if args.samples:
         print(f"with {args.samples} samples / greedy alone, median total: "
               f"{learned['median_total_s'] / max(rows[1]['median_total_s'], 1e-9):.2f}x")
+    if args.fp32_baseline:
+        print(f"as run / in fp32, median total: {learned['median_total_s'] / max(fp32['median_total_s'], 1e-9):.2f}x")
     write_json_atomic(Path(args.json), {"split": args.split, "threads": args.threads, "rows": rows,
                                         "ratio_learned_to_oracle": ratio})
     print(f"written {args.json}")

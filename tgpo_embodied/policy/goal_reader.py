@@ -10,7 +10,8 @@ over those ("put the mug in the dishwasher", "turn on the floor lamp", "give me 
 scored; (3) `select_goals` keeps the likely ones that do not contradict each other, one instance per kind of
 goal unless the instruction speaks of several; (4) the reference policy's decomposition (`reference.py`)
 orders them into the paper's trace and grounded subgoals, and the verifier checks the answer, dropping the
-least likely goal while it is unreachable. The goal specification of a task is never read: the policy is
+least likely goal while it is unreachable; (5) what the plan opened or switched on only as a means is closed or
+switched off at the end (`restoring_literals`). The goal specification of a task is never read: the policy is
 not an oracle (`is_oracle` is False); what it shares with the oracle is the rule that turns goals into steps.
 
 Scores come from `goal_scorer.GoalScorer` (MiniLM + LoRA, trained by `tgpo train reader`). The house's phrase
@@ -52,8 +53,6 @@ PER_TYPE = 3
 THRESHOLD = 0.5
 #: Entities of one type kept when the instruction names the type in the plural (`plural_words`).
 PLURAL_PER_TYPE = 6
-#: Chosen on the dev sets (session 8): plural types may fill more of the entity slots.
-PLURAL_ENTITIES = True
 #: Verifications spent dropping unreachable goals before the best answer so far is returned.
 MAX_DROPS = 3
 #: Houses whose phrase vectors are kept.
@@ -255,7 +254,7 @@ class GoalReaderPolicy:
             entity_vectors = self._vectors(key, [phrase_text("entity", e.phrase) for e in scene.entities])
             entity_p = torch.sigmoid(self.scorer.logit_matrix(queries, entity_vectors, "entity"))   # [S, E]
         names = [e.name for e in scene.entities]
-        plural = frozenset(plural_words(instruction, sorted(set(words.values())))) if PLURAL_ENTITIES else frozenset()
+        plural = frozenset(plural_words(instruction, sorted(set(words.values()))))
         pooled: dict[str, ScoredGoal] = {}
         passed: dict[str, tuple[GoalCandidate, float]] = {}    # for the re-ranker: candidate, scorer logit
         rerank = self.reranker is not None and len(segments) <= RERANK_MAX_SEGMENTS

@@ -31,6 +31,7 @@ from safetensors.torch import load_file, save_file
 from planner.atoms import Literal
 from planner.goals import AllOf, AnyOf, Condition
 from planner.policy_output import parse_policy_output
+from tgpo_embodied.policy.candidate_choice import GOAL_PHRASES, NEGATED_GOAL_PHRASES, type_words
 from tgpo_embodied.policy.goal_candidates import SceneEntities, literal_entities, literals_for, scene_entities
 from tgpo_embodied.policy.goal_reranker import GoalReranker
 from tgpo_embodied.policy.goal_scorer import GoalScorer, native_bf16, phrase_text
@@ -161,8 +162,6 @@ def plain_request(positives: Sequence[Literal], rng: random.Random) -> str | Non
     refrigerator and turn on the oven?". None for more than PLAIN_MAX_GOALS goals or a goal without a reading.
     Why: the generated instructions name things with their places and wrap them in long sentences, and a
     reader trained only on those under-scores the bare command a person types first (`docs/learned-policy.md`)."""
-    from tgpo_embodied.policy.candidate_choice import GOAL_PHRASES, NEGATED_GOAL_PHRASES, type_words
-
     asked = [lit for lit in positives if lit.atom[0] != "holding"]
     if not asked or len(asked) > PLAIN_MAX_GOALS:
         return None
